@@ -1,0 +1,40 @@
+"""`longpilot <subcommand>`: one entry point; each subcommand lives in its own module."""
+from __future__ import annotations
+
+import importlib
+import sys
+
+# name -> (module with main(argv) -> int, one-line help)
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+  "sim": ("tools.sim.cli", "run the simulated platoon (lockstep, full CAN path) and write a report"),
+  "loggerd": ("selfdrive.loggerd.loggerd", "record every logged service to rlog segments"),
+  "logcat": ("tools.lib.logcat", "print the events of an rlog file, segment or route"),
+}
+
+
+def usage() -> str:
+  width = max(map(len, SUBCOMMANDS))
+  lines = ["usage: longpilot <subcommand> [options]", "", "subcommands:"]
+  lines += [f"  {name:<{width}}  {help_}" for name, (_, help_) in SUBCOMMANDS.items()]
+  lines += ["", "`longpilot <subcommand> --help` shows a subcommand's options."]
+  return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+  argv = list(sys.argv[1:] if argv is None else argv)
+  if not argv or argv[0] in ("-h", "--help"):
+    print(usage())
+    return 0
+  name, rest = argv[0], argv[1:]
+  if name not in SUBCOMMANDS:
+    import difflib
+    close = difflib.get_close_matches(name, SUBCOMMANDS, n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    print(f"longpilot: unknown subcommand {name!r}{hint}\n\n{usage()}", file=sys.stderr)
+    return 2
+  module = importlib.import_module(SUBCOMMANDS[name][0])
+  return int(module.main(rest) or 0)
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())

@@ -1,0 +1,94 @@
+"""Binds a pure step class to messaging: the same step runs as a daemon, in lockstep, in replay.
+
+A step class declares what it reads and writes and does no I/O:
+
+    class Plannerd:
+      subscribes = ("carState", "radarState")
+      publishes = ("longitudinalPlan",)
+      trigger = ("radarState",)   # run when one of these arrives; None: run at rate_hz
+      rate_hz = 20.0
+      def step(self, sm, t: float) -> list[tuple[str, capnp builder]]: ...
+"""
+from __future__ import annotations
+
+import signal
+import sys
+from collections.abc import Sequence
+from typing import Protocol
+
+from selfdrive.common.realtime import Ratekeeper
+from selfdrive.messaging import Context, PubMaster, SubMaster, new_message
+
+
+class Step(Protocol):
+  subscribes: Sequence[str]
+  publishes: Sequence[str]
+  trigger: Sequence[str] | None
+  rate_hz: float
+
+  def step(self, sm: SubMaster, t: float) -> list[tuple[str, object]]: ...
+
+
+class StepRunner:
+  """One step class bound to a SubMaster/PubMaster on a context."""
+
+  def __init__(self, step: Step, context: Context | None = None, name: str | None = None):
+    self.step = step
+    self.name = name or type(step).__name__.lower()
+    self.sm = SubMaster(step.subscribes, poll=step.trigger, context=context)
+    self.pm = PubMaster(step.publishes, context=context)
+    self.context = self.sm.context
+
+  def triggered(self) -> bool:
+    return self.step.trigger is None or any(self.sm.updated[s] for s in self.step.trigger)
+
+  def run_once(self, t: float, timeout_ms: int = 0) -> bool:
+    """Take pending messages; run the step if it is due. True when it ran."""
+    self.sm.update(timeout_ms)
+    if not self.triggered():
+      return False
+    for service, msg in self.step.step(self.sm, t):
+      self.pm.send(service, msg)
+    return True
+
+
+class _Stop:
+  requested = False
+
+  def __call__(self, signum, frame):
+    self.requested = True
+
+
+def run_daemon(step: Step, context: Context | None = None, name: str | None = None) -> int:
+  """Run `step` in real time until SIGINT/SIGTERM; reports its timing on processTiming at 1 Hz."""
+  stop = _Stop()
+  signal.signal(signal.SIGINT, stop)
+  signal.signal(signal.SIGTERM, stop)
+  runner = StepRunner(step, context, name)
+  timing = PubMaster(["processTiming"], context=runner.context) if "processTiming" not in step.publishes else None
+  rk = Ratekeeper(step.rate_hz)
+  last_report = 0.0
+  clock = runner.context.now_ns
+  while not stop.requested:
+    if step.trigger is None:
+      runner.run_once(clock() / 1e9)
+      rk.keep_time()
+    else:
+      # Event-driven: wake on the trigger, measure the period between runs.
+      if runner.run_once(clock() / 1e9, timeout_ms=100):
+        t = clock() / 1e9
+        if rk._last_start is not None:
+          rk.periods.append(t - rk._last_start)
+        rk._last_start = t
+    t = clock() / 1e9
+    if timing is not None and t - last_report >= 1.0:
+      last_report = t
+      jit = sorted(rk.jitter_ms())
+      msg = new_message("processTiming")
+      msg.processTiming.name = runner.name
+      msg.processTiming.periodMs = rk.period_ms
+      msg.processTiming.lagMs = rk.lag * 1000.0
+      msg.processTiming.jitterMs = jit[int(0.99 * (len(jit) - 1))] if jit else 0.0
+      timing.send("processTiming", msg)
+  sys.stdout.flush()
+  return 0

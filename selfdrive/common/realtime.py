@@ -1,0 +1,49 @@
+"""Loop timing for real-time daemons (openpilot's common/realtime.py)."""
+from __future__ import annotations
+
+import time
+from collections import deque
+
+DT_CTRL = 0.01   # s, 100 Hz control clock
+DT_PLAN = 0.05   # s, 20 Hz planner / radar clock
+
+
+class Ratekeeper:
+  """Keeps a loop at `rate` Hz; reports lag (how late this iteration started), remaining time
+  before the next deadline and the period jitter (|measured period - nominal|) percentiles."""
+
+  def __init__(self, rate: float, print_delay_threshold: float | None = None, clock=time.monotonic):
+    self.interval = 1.0 / rate
+    self.clock = clock
+    self._next = clock() + self.interval
+    self._last_start = None
+    self.frame = 0
+    self.remaining = 0.0
+    self.lag = 0.0
+    self.periods: deque[float] = deque(maxlen=1000)
+    self.print_delay_threshold = print_delay_threshold
+
+  def keep_time(self) -> bool:
+    """Sleep until the next deadline; True when this iteration was late (lagged)."""
+    self.remaining = self._next - self.clock()
+    if self.remaining > 0:
+      time.sleep(self.remaining)
+    now = self.clock()
+    self.lag = max(0.0, now - self._next)
+    if self._last_start is not None:
+      self.periods.append(now - self._last_start)
+    self._last_start = now
+    # A long stall resynchronises instead of bursting to catch up.
+    self._next = max(self._next + self.interval, now) if self.lag < self.interval else now + self.interval
+    self.frame += 1
+    lagged = self.remaining < 0
+    if lagged and self.print_delay_threshold is not None and -self.remaining > self.print_delay_threshold:
+      print(f"lagging by {-self.remaining * 1000:.2f} ms")
+    return lagged
+
+  def jitter_ms(self) -> list[float]:
+    return [abs(p - self.interval) * 1000.0 for p in self.periods]
+
+  @property
+  def period_ms(self) -> float:
+    return (sum(self.periods) / len(self.periods) * 1000.0) if self.periods else self.interval * 1000.0

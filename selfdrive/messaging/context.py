@@ -1,0 +1,202 @@
+"""Transports for messaging: ZMQ PUB/SUB between processes, an in-memory bus inside one.
+
+A context owns the clock that stamps logMonoTime and drives SubMaster's alive/freq checks:
+wall-clock monotonic for ZMQ, a clock you set for the in-memory bus (lockstep sim, replay).
+"""
+from __future__ import annotations
+
+import os
+import time
+from abc import ABC, abstractmethod
+from collections import deque
+from pathlib import Path
+
+import zmq
+
+from selfdrive.messaging.schema import log_from_bytes
+from selfdrive.messaging.services import get_service
+
+
+class Message:
+  """One received message: its bytes and (parsed on first use) its Event reader."""
+  __slots__ = ("data", "_event")
+
+  def __init__(self, data: bytes, event=None):
+    self.data = data
+    self._event = event
+
+  @property
+  def event(self):
+    if self._event is None:
+      self._event = log_from_bytes(self.data)
+    return self._event
+
+
+class Publisher(ABC):
+  @abstractmethod
+  def send(self, data: bytes, builder) -> None: ...
+
+  def close(self) -> None:
+    pass
+
+
+class Subscriber(ABC):
+  @abstractmethod
+  def recv_all(self) -> list[Message]: ...
+
+  def close(self) -> None:
+    pass
+
+
+class Context(ABC):
+  @abstractmethod
+  def now_ns(self) -> int: ...
+
+  @abstractmethod
+  def publisher(self, service: str) -> Publisher: ...
+
+  @abstractmethod
+  def subscriber(self, service: str) -> Subscriber: ...
+
+  @abstractmethod
+  def wait(self, subs: list[Subscriber], timeout_ms: int) -> None:
+    """Block until one of `subs` has a message or timeout_ms passes."""
+
+
+# ---------------------------------------------------------------- ZMQ
+
+def ipc_dir() -> Path:
+  """Where ipc sockets live; LONGPILOT_PREFIX keeps concurrent stacks (tests, benches) apart."""
+  root = Path(os.environ.get("LONGPILOT_IPC_DIR", "/tmp/longpilot_ipc"))
+  return root / os.environ.get("LONGPILOT_PREFIX", "default")
+
+
+def service_address(service: str) -> str:
+  """ipc://<ipc_dir>/<service> by default; LONGPILOT_MSG_TRANSPORT=tcp uses 127.0.0.1:<port>."""
+  if os.environ.get("LONGPILOT_MSG_TRANSPORT", "ipc") == "tcp":
+    port = get_service(service).port + int(os.environ.get("LONGPILOT_PORT_OFFSET", "0"))
+    return f"tcp://127.0.0.1:{port}"
+  d = ipc_dir()
+  d.mkdir(parents=True, exist_ok=True)
+  return f"ipc://{d / service}"
+
+
+class _ZmqPublisher(Publisher):
+  def __init__(self, ctx: zmq.Context, service: str):
+    self.sock = ctx.socket(zmq.PUB)
+    self.sock.setsockopt(zmq.SNDHWM, 1000)
+    self.sock.setsockopt(zmq.LINGER, 0)
+    self.sock.bind(service_address(service))
+
+  def send(self, data: bytes, builder) -> None:
+    self.sock.send(data, copy=False)
+
+  def close(self) -> None:
+    self.sock.close()
+
+
+class _ZmqSubscriber(Subscriber):
+  def __init__(self, ctx: zmq.Context, service: str):
+    self.sock = ctx.socket(zmq.SUB)
+    self.sock.setsockopt(zmq.RCVHWM, 1000)
+    self.sock.setsockopt(zmq.LINGER, 0)
+    self.sock.setsockopt(zmq.SUBSCRIBE, b"")
+    self.sock.connect(service_address(service))
+
+  def recv_all(self) -> list[Message]:
+    out = []
+    while True:
+      try:
+        out.append(Message(self.sock.recv(zmq.NOBLOCK)))
+      except zmq.Again:
+        return out
+
+  def close(self) -> None:
+    self.sock.close()
+
+
+class ZmqContext(Context):
+  def __init__(self):
+    self.zmq = zmq.Context.instance()
+
+  def now_ns(self) -> int:
+    return time.monotonic_ns()
+
+  def publisher(self, service: str) -> Publisher:
+    return _ZmqPublisher(self.zmq, service)
+
+  def subscriber(self, service: str) -> Subscriber:
+    return _ZmqSubscriber(self.zmq, service)
+
+  def wait(self, subs: list[Subscriber], timeout_ms: int) -> None:
+    if timeout_ms <= 0 or not subs:
+      return
+    poller = zmq.Poller()
+    for s in subs:
+      poller.register(s.sock, zmq.POLLIN)
+    poller.poll(timeout_ms)
+
+
+# ---------------------------------------------------------------- in-memory
+
+class _MemSubscriber(Subscriber):
+  def __init__(self, bus: InMemoryContext, service: str):
+    self.bus, self.service = bus, service
+    self.queue: deque[Message] = deque()
+
+  def recv_all(self) -> list[Message]:
+    out = list(self.queue)
+    self.queue.clear()
+    return out
+
+  def close(self) -> None:
+    self.bus._subs[self.service].remove(self)
+
+
+class _MemPublisher(Publisher):
+  def __init__(self, bus: InMemoryContext, service: str):
+    self.bus, self.service = bus, service
+
+  def send(self, data: bytes, builder) -> None:
+    # One parse per publish, shared by every subscriber: consumers see exactly the logged bytes.
+    msg = Message(data)
+    for sub in self.bus._subs[self.service]:
+      sub.queue.append(msg)
+
+
+class InMemoryContext(Context):
+  """A deterministic bus inside one process, with a clock the caller advances."""
+
+  def __init__(self, t_ns: int = 0):
+    self.t_ns = t_ns
+    self._subs: dict[str, list[_MemSubscriber]] = {}
+
+  def now_ns(self) -> int:
+    return self.t_ns
+
+  def set_time(self, t_s: float) -> None:
+    self.t_ns = int(round(t_s * 1e9))
+
+  def publisher(self, service: str) -> Publisher:
+    self._subs.setdefault(service, [])
+    return _MemPublisher(self, service)
+
+  def subscriber(self, service: str) -> Subscriber:
+    sub = _MemSubscriber(self, service)
+    self._subs.setdefault(service, []).append(sub)
+    return sub
+
+  def wait(self, subs: list[Subscriber], timeout_ms: int) -> None:
+    # Nothing can arrive while we wait: the caller drives every publisher in this process.
+    return
+
+
+_default: Context | None = None
+
+
+def default_context() -> Context:
+  """The process-wide ZMQ context (created on first use)."""
+  global _default
+  if _default is None:
+    _default = ZmqContext()
+  return _default
