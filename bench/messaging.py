@@ -16,7 +16,7 @@ import uuid
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
+sys.path[0] = str(REPO)  # not bench/: bench/can.py would shadow python-can
 
 from selfdrive.messaging import SubMaster  # noqa: E402
 
