@@ -56,7 +56,8 @@ def _wanted(db, signals: Sequence[str] | None) -> dict:
     m = by_name.get(msg_name)
     if m is None:
       close = difflib.get_close_matches(msg_name, by_name, n=3)
-      raise KeyError(f"unknown message {msg_name!r} in {full!r}" + (f"; did you mean {', '.join(close)}?" if close else ""))
+      hint = f"; did you mean {', '.join(close)}?" if close else ""
+      raise KeyError(f"unknown message {msg_name!r} in {full!r}{hint}")
     sig = next((s for s in m.signals if s.name == sig_name), None)
     if sig is None:
       close = difflib.get_close_matches(sig_name, [s.name for s in m.signals], n=3)
