@@ -1,0 +1,15 @@
+# Builds the generated artifacts: the MPC solver for each grid, CasADi -> C -> shared library,
+# as openpilot builds its MPC solvers. Run by `make setup` (scons -Q -j2).
+import os
+import sys
+
+env = Environment(ENV=os.environ, CC="gcc", CCFLAGS=["-O2", "-fPIC"], SHLIBPREFIX="lib", LIBS=["m"])
+planners = "selfdrive/controls/lib/planners"
+problem = f"{planners}/mpc_problem.py"
+
+for grid in ("paper", "op10s"):
+  c_file = f"{planners}/generated/mpc_{grid}.c"
+  gen = env.Command(
+    [c_file, f"{planners}/generated/libmpc_{grid}.hash"], [problem],
+    f'"{sys.executable}" -m selfdrive.controls.lib.planners.mpc_problem --grid {grid} --c-out {c_file}')
+  env.SharedLibrary(f"{planners}/generated/mpc_{grid}", [c_file])

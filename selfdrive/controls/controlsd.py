@@ -1,0 +1,103 @@
+"""controlsd (100 Hz): carState + longitudinalPlan -> carControl + controlsState.
+
+Engagement follows carState.cruiseState.enabled (its rising edge engages). Brake, main off,
+invalid CAN, a stale (> 0.5 s) or invalid plan disengage: zero command, PID reset, and the reason
+in controlsState.disengageReason; the fault latches until the driver engages again.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+
+from selfdrive.common.daemon import run_daemon
+from selfdrive.controls.lib.longcontrol import LongControl
+from selfdrive.messaging import new_message
+
+PLAN_STALE_S = 0.5
+
+
+class Controlsd:
+  subscribes = ("carState", "longitudinalPlan")
+  publishes = ("carControl", "controlsState")
+  trigger = ("carState",)
+  rate_hz = 100.0
+
+  def __init__(self, CP):
+    self.CP = CP
+    self.LoC = LongControl(CP)
+    self.enabled = False
+    self.prev_cruise_enabled = False
+    self.disengage_reason = ""
+
+  def _faults(self, sm, cs, plan_age: float) -> str:
+    if cs.brakePressed:
+      return "brake_pressed"
+    if not cs.cruiseState.available:
+      return "main_off"
+    if not cs.canValid or not sm.valid["carState"]:
+      return "can_invalid"
+    if sm.recv_count["longitudinalPlan"] == 0 or plan_age > PLAN_STALE_S:
+      return "plan_stale"
+    if not sm.valid["longitudinalPlan"]:
+      return "plan_invalid"
+    if not all(math.isfinite(x) for x in (cs.vEgo, cs.aEgo)):
+      return "car_state_invalid"
+    return ""
+
+  def step(self, sm, t: float) -> list[tuple[str, object]]:
+    cs, plan = sm["carState"], sm["longitudinalPlan"]
+    plan_age = t - sm.logMonoTime["longitudinalPlan"] / 1e9
+    cruise = bool(cs.cruiseState.enabled)
+    fault = self._faults(sm, cs, plan_age)
+    if cruise and not self.prev_cruise_enabled and not fault:
+      self.enabled, self.disengage_reason = True, ""
+    if self.enabled and not cruise:
+      self.enabled, self.disengage_reason = False, "cruise_off"
+    if self.enabled and fault:
+      self.enabled, self.disengage_reason = False, fault
+    if cruise and not self.enabled and fault:
+      self.disengage_reason = fault  # engaging is blocked: say why
+    self.prev_cruise_enabled = cruise
+
+    v_ego = cs.vEgo if math.isfinite(cs.vEgo) else 0.0
+    out = self.LoC.update(self.enabled, v_ego, cs.brakePressed, cs.gasPressed, cs.standstill,
+                          cs.cruiseState.standstill, plan.vTarget, plan.aTarget, plan.vStart, plan.aStart,
+                          plan.aTargetMin, plan.aTargetMax, plan_age)
+
+    cc_msg = new_message("carControl")
+    cc = cc_msg.carControl
+    cc.enabled = self.enabled
+    cc.longActive = self.enabled and not cs.gasPressed
+    act = cc.actuators
+    act.gb, act.accel = float(out.gb), float(out.control)
+    act.gas, act.brake = float(out.gas), float(out.brake)
+    act.longControlState = int(out.state)
+    cc.hudControl.setSpeed = float(cs.cruiseState.speed)
+    cc.hudControl.leadVisible = bool(plan.hasLead)
+    cc.hudControl.leadDistanceBars = 3
+
+    cs_msg = new_message("controlsState")
+    ctl = cs_msg.controlsState
+    ctl.enabled = self.enabled
+    ctl.active = self.enabled
+    ctl.longControlState = int(out.state)
+    ctl.vPid, ctl.aPid = float(out.v_pid), float(out.a_pid)
+    ctl.upAccelCmd, ctl.uiAccelCmd, ctl.ufAccelCmd = float(out.p), float(out.i), float(out.f)
+    ctl.control, ctl.gb = float(out.control), float(out.gb)
+    ctl.vTarget, ctl.aTarget = float(plan.vTarget), float(plan.aTarget)
+    ctl.vEgo = float(v_ego)
+    ctl.disengageReason = self.disengage_reason
+    ctl.planAge = float(plan_age) if sm.recv_count["longitudinalPlan"] else -1.0
+    return [("carControl", cc_msg), ("controlsState", cs_msg)]
+
+
+def main(argv: list[str] | None = None) -> int:
+  from selfdrive.car.car_helpers import add_car_args, car_params_from_args
+  p = argparse.ArgumentParser(prog="controlsd", description=__doc__)
+  add_car_args(p)
+  a = p.parse_args(argv)
+  return run_daemon(Controlsd(car_params_from_args(a)), name="controlsd")
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())

@@ -1,0 +1,54 @@
+"""plannerd (20 Hz): carState + radarState -> longitudinalPlan. Pure step class + daemon shell."""
+from __future__ import annotations
+
+import argparse
+import math
+
+from selfdrive.common.daemon import run_daemon
+from selfdrive.controls.lib.planners import make_planner
+from selfdrive.messaging import new_message
+
+
+class Plannerd:
+  subscribes = ("carState", "radarState")
+  publishes = ("longitudinalPlan",)
+  trigger = ("radarState",)
+  rate_hz = 20.0
+
+  def __init__(self, CP, mpc_solver: str = "auto"):
+    self.CP = CP
+    self.planner = make_planner(CP, mpc_solver)
+
+  def step(self, sm, t: float) -> list[tuple[str, object]]:
+    cs, lead = sm["carState"], sm["radarState"].leadOne
+    inputs_ok = all(math.isfinite(x) for x in (cs.vEgo, cs.aEgo, lead.dRel, lead.vLead, lead.aLeadK))
+    msg = new_message("longitudinalPlan")
+    lp = msg.longitudinalPlan
+    if not inputs_ok:
+      # Documented safe state: an invalid plan holding the car's speed; controlsd disengages on it.
+      lp.vTarget, lp.vStart, lp.source = (cs.vEgo if math.isfinite(cs.vEgo) else 0.0), 0.0, "invalid_input"
+      msg.valid = False
+      return [("longitudinalPlan", msg)]
+    plan = self.planner.update(cs, lead, t)
+    lp.vTarget, lp.aTarget = float(plan.v_target), float(plan.a_target)
+    lp.vStart, lp.aStart = float(plan.v_start), float(plan.a_start)
+    lp.source = plan.source
+    lp.solverExecutionTime = float(plan.solve_time)
+    lp.hasLead = bool(plan.has_lead)
+    lp.aTargetMin, lp.aTargetMax = float(plan.a_min), float(plan.a_max)
+    lp.mpcSolutionValid = bool(plan.valid)
+    lp.vCruise = float(cs.cruiseState.speed)
+    msg.valid = bool(plan.valid and sm.valid["carState"] and sm.valid["radarState"])
+    return [("longitudinalPlan", msg)]
+
+
+def main(argv: list[str] | None = None) -> int:
+  from selfdrive.car.car_helpers import add_car_args, car_params_from_args
+  p = argparse.ArgumentParser(prog="plannerd", description=__doc__)
+  add_car_args(p)
+  a = p.parse_args(argv)
+  return run_daemon(Plannerd(car_params_from_args(a)), name="plannerd")
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())
