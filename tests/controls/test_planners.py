@@ -185,7 +185,7 @@ def test_linear_planner_vectorized_equals_scalar():
   rng = np.random.default_rng(2)
   vec = LinearAccPlanner(cp("linear"))
   scal = [LinearAccPlanner(cp("linear")) for _ in range(n)]
-  for i in range(50):
+  for _ in range(50):
     v = rng.uniform(0, 30, n)
     d, vl = rng.uniform(0, 100, n), rng.uniform(0, 30, n)
     st = rng.uniform(size=n) > 0.3
