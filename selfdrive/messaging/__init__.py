@@ -31,11 +31,17 @@ def new_message(service: str | None = None, size: int | None = None, **kwargs):
   msg = log.Event.new_message(valid=True, **kwargs)
   if service is not None:
     get_service(service)
+    if size is None and _is_list(service):
+      size = 0
     if size is None:
       msg.init(service)
     else:
       msg.init(service, size)
   return msg
+
+
+def _is_list(service: str) -> bool:
+  return log.Event.schema.fields[service].proto.slot.type.which() == "list"
 
 
 class PubMaster:

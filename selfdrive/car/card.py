@@ -1,0 +1,68 @@
+"""card (100 Hz): `can` -> CarState -> `carState`; `carControl` -> CarController -> `sendcan`.
+
+Event-driven on both inputs: a `can` batch from pandad updates the car state at once, and a
+`carControl` is turned into frames as soon as it arrives (no waiting for the next CAN batch).
+"""
+from __future__ import annotations
+
+import argparse
+
+from selfdrive.car.honda.carcontroller import CarController
+from selfdrive.car.honda.carstate import CarState
+from selfdrive.common.daemon import run_daemon
+from selfdrive.messaging import new_message
+
+CAR_PARAMS_PERIOD_S = 50.0
+
+
+def can_list_message(service: str, frames: list[tuple[int, bytes, int]]):
+  """A `can`/`sendcan` Event holding frames (address, data, panda bus)."""
+  msg = new_message(service, len(frames))
+  lst = getattr(msg, service)
+  for c, (addr, dat, bus) in zip(lst, frames):
+    c.address, c.dat, c.src = addr, dat, bus
+  return msg
+
+
+class Card:
+  subscribes = ("can", "carControl")
+  publishes = ("carState", "sendcan", "carParams")
+  trigger = ("can", "carControl")
+  rate_hz = 100.0
+
+  def __init__(self, CP):
+    self.CP = CP
+    self.CS = CarState(CP)
+    self.cp = CarState.get_can_parser(CP)
+    self.CC = CarController(CP)
+    self.last_car_state = None
+    self.last_car_params_t = -1e9
+
+  def step(self, sm, t: float) -> list[tuple[str, object]]:
+    out: list[tuple[str, object]] = []
+    if t - self.last_car_params_t >= CAR_PARAMS_PERIOD_S:
+      self.last_car_params_t = t
+      msg = new_message("carParams")
+      msg.carParams = self.CP
+      out.append(("carParams", msg))
+    if sm.updated["can"]:
+      frames = [(c.address, c.dat, c.src) for c in sm["can"]]
+      self.cp.update([(sm.logMonoTime["can"], frames)])
+      msg = self.CS.update(self.cp)
+      self.last_car_state = msg.carState
+      out.append(("carState", msg))
+    if sm.updated["carControl"] and self.last_car_state is not None:
+      out.append(("sendcan", can_list_message("sendcan", self.CC.update(sm["carControl"], self.last_car_state))))
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+  from selfdrive.car.car_helpers import add_car_args, car_params_from_args
+  p = argparse.ArgumentParser(prog="card", description=__doc__)
+  add_car_args(p)
+  a = p.parse_args(argv)
+  return run_daemon(Card(car_params_from_args(a)), name="card")
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())

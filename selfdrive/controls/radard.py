@@ -1,0 +1,104 @@
+"""radard (20 Hz): radar points -> tracks (a Kalman filter on each lead's speed) -> radarState.
+
+Each radar track id keeps a constant-acceleration Kalman filter on the lead's absolute speed
+(vEgo + vRel), giving vLeadK and aLeadK. leadOne is the closest track in the ego lane
+(|yRel| < half a lane), leadTwo the next. aLeadTau is 1.5 s while the lead's acceleration is
+small and decays while it is large (openpilot's rule: a hard-braking lead keeps braking).
+"""
+from __future__ import annotations
+
+import argparse
+
+from selfdrive.car.honda.radar_interface import RadarInterface
+from selfdrive.common.daemon import run_daemon
+from selfdrive.common.realtime import DT_PLAN
+from selfdrive.common.simple_kalman import KF1D
+from selfdrive.messaging import new_message
+
+LEAD_KF_GAIN = (0.1988689, 0.28555364)  # openpilot's steady-state gain at 20 Hz
+LANE_HALF_WIDTH = 1.8                    # m
+LEAD_ACCEL_TAU = 1.5                     # s
+A_LEAD_SMALL = 0.5                       # m/s^2
+TAU_DECAY = 0.9
+
+
+class Track:
+  def __init__(self, track_id: int, v_lead: float):
+    self.track_id = track_id
+    self.kf = KF1D((v_lead, 0.0), DT_PLAN, LEAD_KF_GAIN)
+    self.a_lead_tau = LEAD_ACCEL_TAU
+    self.d_rel = self.y_rel = self.v_rel = self.v_lead = self.a_rel = 0.0
+    self.cnt = 0
+
+  def update(self, d_rel: float, y_rel: float, v_rel: float, a_rel: float, v_ego: float) -> None:
+    self.d_rel, self.y_rel, self.v_rel, self.a_rel = d_rel, y_rel, v_rel, a_rel
+    self.v_lead = v_ego + v_rel
+    if self.cnt > 0:
+      self.kf.update(self.v_lead)
+    self.cnt += 1
+    a_lead = self.kf.x[1]
+    self.a_lead_tau = LEAD_ACCEL_TAU if abs(a_lead) < A_LEAD_SMALL else self.a_lead_tau * TAU_DECAY
+
+  def fill(self, lead) -> None:
+    lead.status = True
+    lead.dRel, lead.yRel, lead.vRel, lead.aRel = self.d_rel, self.y_rel, self.v_rel, self.a_rel
+    lead.vLead = self.v_lead
+    lead.vLeadK, lead.aLeadK = self.kf.x[0], self.kf.x[1]
+    lead.aLeadTau = self.a_lead_tau
+    lead.trackId = self.track_id
+
+
+class Radard:
+  subscribes = ("can", "carState")
+  publishes = ("radarState",)
+  trigger = ("can",)
+  rate_hz = 20.0
+
+  def __init__(self, CP):
+    self.radar = RadarInterface(CP)
+    self.tracks: dict[int, Track] = {}
+
+  def step(self, sm, t: float) -> list[tuple[str, object]]:
+    can = sm["can"]
+    packets = [(sm.logMonoTime["can"], [(c.address, c.dat, c.src) for c in can])]
+    data = self.radar.update(packets)
+    if data is None:
+      return []
+    v_ego = float(sm["carState"].vEgo)
+    seen = set()
+    for p in data.points:
+      trk = self.tracks.get(p.track_id)
+      if trk is None or p.new_track:
+        trk = self.tracks[p.track_id] = Track(p.track_id, v_ego + p.v_rel)
+      trk.update(p.d_rel, p.y_rel, p.v_rel, p.a_rel, v_ego)
+      seen.add(p.track_id)
+    for tid in list(self.tracks):
+      if tid not in seen:
+        del self.tracks[tid]  # a lead that disappeared is forgotten: a new one starts fresh
+
+    in_lane = sorted((trk for trk in self.tracks.values() if abs(trk.y_rel) < LANE_HALF_WIDTH),
+                     key=lambda trk: trk.d_rel)
+    msg = new_message("radarState")
+    rs = msg.radarState
+    if in_lane:
+      in_lane[0].fill(rs.leadOne)
+    if len(in_lane) > 1:
+      in_lane[1].fill(rs.leadTwo)
+    rs.droppedPoints = self.radar.dropped
+    errs = rs.init("radarErrors", len(data.errors))
+    for i, e in enumerate(data.errors):
+      errs[i] = e
+    msg.valid = not data.errors and sm.valid["carState"]
+    return [("radarState", msg)]
+
+
+def main(argv: list[str] | None = None) -> int:
+  from selfdrive.car.car_helpers import add_car_args, car_params_from_args
+  p = argparse.ArgumentParser(prog="radard", description=__doc__)
+  add_car_args(p)
+  a = p.parse_args(argv)
+  return run_daemon(Radard(car_params_from_args(a)), name="radard")
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())
