@@ -61,7 +61,8 @@ def test_gb_to_bosch_commands(gb, accel, gas, braking):
   assert acc["BRAKE_REQUEST"] == braking and acc["BRAKE_LIGHTS"] == braking
   assert acc["CONTROL_ON"] == 5
   on = vl["ACC_CONTROL_ON"]
-  assert (on["SET_TO_3"], on["CONTROL_ON"], on["SET_TO_FF"], on["SET_TO_75"], on["SET_TO_30"]) == (3, 1, 255, 0x75, 0x30)
+  fixed = (on["SET_TO_3"], on["CONTROL_ON"], on["SET_TO_FF"], on["SET_TO_75"], on["SET_TO_30"])
+  assert fixed == (3, 1, 255, 0x75, 0x30)
   assert vl["ACC_HUD"]["ACC_ON"] == 1 and vl["RADAR_HUD"]["HUD_LEAD"] == 1
 
 

@@ -59,5 +59,6 @@ class CivicCanEmitter:
     if frame % PERIODS["SCM_FEEDBACK"] == 0:
       out.append(pk.make_can_msg("SCM_FEEDBACK", bus, {"MAIN_ON": int(s.main_on)}))
     if frame % PERIODS["CAR_SPEED"] == 0:
-      out.append(pk.make_can_msg("CAR_SPEED", bus, {"CAR_SPEED": min(kph, 655.35), "ROUGH_CAR_SPEED": min(round(kph), 255)}))
+      out.append(pk.make_can_msg("CAR_SPEED", bus, {"CAR_SPEED": min(kph, 655.35),
+                                                     "ROUGH_CAR_SPEED": min(round(kph), 255)}))
     return out
