@@ -44,6 +44,14 @@ class SignalSpec:
   shift: int           # position of the lsb in the frame read as one integer (big- or little-endian)
   mask: int
 
+  def raw(self, dat: bytes) -> int:
+    """This signal's raw integer in a frame (sign-extended when signed)."""
+    frame = int.from_bytes(dat, "little" if self.is_little_endian else "big")
+    raw = (frame >> self.shift) & self.mask
+    if self.is_signed and raw >> (self.size - 1):
+      raw -= 1 << self.size
+    return raw
+
   def raw_to_phys(self, raw: int) -> float:
     if self.is_signed and raw >> (self.size - 1):
       raw -= 1 << self.size

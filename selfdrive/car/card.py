@@ -10,18 +10,9 @@ import argparse
 from selfdrive.car.honda.carcontroller import CarController
 from selfdrive.car.honda.carstate import CarState
 from selfdrive.common.daemon import run_daemon
-from selfdrive.messaging import new_message
+from selfdrive.messaging import can_list_to_can_capnp, new_message
 
 CAR_PARAMS_PERIOD_S = 50.0
-
-
-def can_list_message(service: str, frames: list[tuple[int, bytes, int]]):
-  """A `can`/`sendcan` Event holding frames (address, data, panda bus)."""
-  msg = new_message(service, len(frames))
-  lst = getattr(msg, service)
-  for c, (addr, dat, bus) in zip(lst, frames):
-    c.address, c.dat, c.src = addr, dat, bus
-  return msg
 
 
 class Card:
@@ -52,7 +43,7 @@ class Card:
       self.last_car_state = msg.carState
       out.append(("carState", msg))
     if sm.updated["carControl"] and self.last_car_state is not None:
-      out.append(("sendcan", can_list_message("sendcan", self.CC.update(sm["carControl"], self.last_car_state))))
+      out.append(("sendcan", can_list_to_can_capnp(self.CC.update(sm["carControl"], self.last_car_state), "sendcan")))
     return out
 
 

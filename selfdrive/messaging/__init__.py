@@ -21,7 +21,7 @@ ALIVE_PERIODS = 10          # a service is dead after 10 expected periods withou
 FREQ_TOLERANCE = 0.2        # freq_ok: measured rate within +-20% of the table's rate
 
 __all__ = [
-  "log", "new_message", "log_from_bytes", "PubMaster", "SubMaster", "Context", "ZmqContext",
+  "log", "new_message", "log_from_bytes", "can_list_to_can_capnp", "PubMaster", "SubMaster", "Context", "ZmqContext",
   "InMemoryContext", "Message", "SERVICES", "get_service",
 ]
 
@@ -37,6 +37,14 @@ def new_message(service: str | None = None, size: int | None = None, **kwargs):
       msg.init(service)
     else:
       msg.init(service, size)
+  return msg
+
+
+def can_list_to_can_capnp(frames, msgtype: str = "can"):
+  """A `can` or `sendcan` Event holding frames (address, data, panda bus) (openpilot's name)."""
+  msg = new_message(msgtype, len(frames))
+  for c, (addr, dat, bus) in zip(getattr(msg, msgtype), frames):
+    c.address, c.dat, c.src = addr, dat, bus
   return msg
 
 
@@ -83,6 +91,7 @@ class SubMaster:
     self.valid = dict.fromkeys(self.services, True)
     self.logMonoTime = dict.fromkeys(self.services, 0)
     self.raw: dict[str, Message | None] = dict.fromkeys(self.services)
+    self.msgs: dict[str, list[Message]] = {s: [] for s in self.services}  # every message of the last update
     self._recv_times = {s: deque(maxlen=64) for s in self.services}
     self.data = {s: getattr(new_message(s).as_reader(), s) for s in self.services}
 
@@ -99,6 +108,7 @@ class SubMaster:
     self.frame += 1
     for s in self.services:
       received = msgs.get(s) or []
+      self.msgs[s] = received
       self.updated[s] = bool(received)
       if received:
         last = received[-1]

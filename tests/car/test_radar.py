@@ -5,14 +5,13 @@ from opendbc.can import CANPacker
 from selfdrive.car.honda.radar_interface import RadarInterface
 from selfdrive.common.daemon import StepRunner
 from selfdrive.controls.radard import Radard
-from selfdrive.messaging import InMemoryContext, PubMaster, SubMaster, new_message
+from selfdrive.messaging import InMemoryContext, PubMaster, SubMaster, can_list_to_can_capnp, new_message
 from tests.controls.helpers import cp as car_params
 from tools.sim.virtual_radar import RadarFrameEmitter, Target
 
 
 def _can_msg(frames):
-  from selfdrive.car.card import can_list_message
-  return can_list_message("can", frames)
+  return can_list_to_can_capnp(frames)
 
 
 class RadarRig:

@@ -1,0 +1,188 @@
+"""A panda-like API over python-can, and an in-memory twin for the lockstep simulator.
+
+    p = Panda(interface="socketcan", channels={0: "can0", 1: "can1", 2: "can2"})
+    p.set_safety_mode(SafetyMode.HONDA_BOSCH_LONG)
+    p.can_send(0x1DF, dat, 1); frames = p.can_recv(); p.send_heartbeat(); p.health()
+
+Any python-can interface works (socketcan on a car or vcan, udp_multicast between processes
+without SocketCAN, virtual inside one process); the interface and the bus->channel map are
+configuration. Nothing is sent without passing the safety model.
+"""
+from __future__ import annotations
+
+import itertools
+import os
+import time
+from collections.abc import Callable
+
+import can
+
+from panda_shim.core import TX_ECHO_OFFSET, Health, PandaCore
+from panda_shim.safety import SafetyMode
+
+DEFAULT_CHANNELS = {0: "can0", 1: "can1", 2: "can2"}
+MAX_RECV_PER_CALL = 4096
+# Interfaces that deliver a sender's own frames back to it (multicast loopback); python-can's
+# receive_own_messages is unsupported there, so ports tag what they send and drop it on receive.
+ECHOING_INTERFACES = {"udp_multicast"}
+UDP_MULTICAST_GROUP = "239.74.163.2"
+_port_ids = itertools.count()
+
+
+def udp_multicast_channels(base_port: int, group: str = UDP_MULTICAST_GROUP) -> dict[int, str]:
+  """One GROUP:PORT channel per panda bus. Each bus needs its own port: the kernel delivers every
+  group joined on a port to all sockets bound to that port, so buses sharing a port would leak."""
+  return {bus: f"{group}:{base_port + bus}" for bus in (0, 1, 2)}
+
+
+class CanPort:
+  """One python-can bus, without our own transmissions coming back as received frames."""
+
+  def __init__(self, interface: str, channel: str, **kwargs):
+    if interface == "udp_multicast" and channel.count(":") == 1:  # GROUP:PORT (IPv4)
+      channel, port = channel.split(":")
+      kwargs = {**kwargs, "port": int(port)}
+    self.bus = can.Bus(interface=interface, channel=channel, **kwargs)
+    self.tag = f"lp-{os.getpid()}-{next(_port_ids)}" if interface in ECHOING_INTERFACES else None
+
+  def send(self, addr: int, dat: bytes) -> None:
+    msg = can.Message(arbitration_id=addr, data=dat, is_extended_id=addr > 0x7FF)
+    if self.tag is not None:
+      msg.channel = self.tag
+    self.bus.send(msg)
+
+  def recv(self, timeout: float | None = 0):
+    """The next frame from others, or None."""
+    while True:
+      msg = self.bus.recv(timeout=timeout)
+      if msg is None or self.tag is None or msg.channel != self.tag:
+        return msg
+
+  def shutdown(self) -> None:
+    self.bus.shutdown()
+
+
+class Panda:
+  def __init__(self, interface: str = "socketcan", channels: dict[int, str] | None = None,
+               bus_kwargs: dict | None = None, clock: Callable[[], float] = time.monotonic,
+               echo_tx: bool = True):
+    self.interface = interface
+    self.channels = dict(channels or DEFAULT_CHANNELS)
+    self.core = PandaCore()
+    self.clock = clock
+    self.echo_tx = echo_tx
+    kwargs = dict(bus_kwargs or {})
+    self.buses: dict[int, CanPort] = {num: CanPort(interface, ch, **kwargs) for num, ch in self.channels.items()}
+    self._echo: list[tuple[int, bytes, int]] = []
+
+  def _t_us(self) -> int:
+    return int(self.clock() * 1e6)
+
+  def set_safety_mode(self, mode: SafetyMode | int | str, param: int = 0) -> None:
+    self.core.set_safety_mode(mode, param)
+
+  def send_heartbeat(self) -> None:
+    self.core.heartbeat(self._t_us())
+
+  def can_send(self, addr: int, dat: bytes, bus: int) -> None:
+    self.can_send_many([(addr, dat, bus)])
+
+  def can_send_many(self, frames) -> int:
+    """Send the frames the safety model allows; returns how many went out."""
+    t = self._t_us()
+    self.core.tick(t)
+    sent = 0
+    for addr, dat, bus in self.core.filter_tx(frames, t):
+      target = self.buses.get(bus)
+      if target is None:
+        self.core.bus_errors += 1
+        continue
+      try:
+        target.send(addr, dat)
+        sent += 1
+        if self.echo_tx:
+          self._echo.append((addr, bytes(dat), bus + TX_ECHO_OFFSET))
+      except can.CanError:
+        self.core.bus_errors += 1
+    return sent
+
+  def can_recv(self) -> list[tuple[int, bytes, int]]:
+    """Everything received since the last call (non-blocking), with panda bus numbers."""
+    frames = []
+    for num, bus in self.buses.items():
+      for _ in range(MAX_RECV_PER_CALL):
+        try:
+          msg = bus.recv(timeout=0)
+        except can.CanError:
+          self.core.bus_errors += 1
+          break
+        if msg is None:
+          break
+        if msg.is_error_frame:
+          self.core.bus_errors += 1
+          continue
+        frames.append((msg.arbitration_id, bytes(msg.data), num))
+    t = self._t_us()
+    out = self.core.filter_rx(frames, t)
+    self.core.tick(t)
+    echo, self._echo = self._echo, []
+    return out + echo
+
+  def health(self) -> Health:
+    return self.core.health()
+
+  def close(self) -> None:
+    for bus in self.buses.values():
+      bus.shutdown()
+
+
+class MemoryPanda:
+  """The same API over in-memory frame lists: the lockstep simulator's panda (no python-can
+  overhead per frame; the safety path is the very same PandaCore)."""
+
+  def __init__(self, clock: Callable[[], float]):
+    self.core = PandaCore()
+    self.clock = clock
+    self.rx_queue: list[tuple[int, bytes, int]] = []
+    self.tx_queue: list[tuple[int, bytes, int]] = []
+
+  def _t_us(self) -> int:
+    return int(round(self.clock() * 1e6))
+
+  def set_safety_mode(self, mode, param: int = 0) -> None:
+    self.core.set_safety_mode(mode, param)
+
+  def send_heartbeat(self) -> None:
+    self.core.heartbeat(self._t_us())
+
+  def can_send(self, addr: int, dat: bytes, bus: int) -> None:
+    self.can_send_many([(addr, dat, bus)])
+
+  def can_send_many(self, frames) -> int:
+    t = self._t_us()
+    self.core.tick(t)
+    allowed = self.core.filter_tx(frames, t)
+    self.tx_queue.extend(allowed)
+    return len(allowed)
+
+  def can_recv(self) -> list[tuple[int, bytes, int]]:
+    frames, self.rx_queue = self.rx_queue, []
+    t = self._t_us()
+    out = self.core.filter_rx(frames, t)
+    self.core.tick(t)
+    return out
+
+  def deliver(self, frames) -> None:
+    """Frames arriving from the car."""
+    self.rx_queue.extend(frames)
+
+  def take_tx(self) -> list[tuple[int, bytes, int]]:
+    """Frames the panda put on the car's bus since the last call."""
+    out, self.tx_queue = self.tx_queue, []
+    return out
+
+  def health(self) -> Health:
+    return self.core.health()
+
+  def close(self) -> None:
+    pass
