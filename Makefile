@@ -19,7 +19,7 @@ sim: setup
 	$(BIN)/longpilot sim $(ARGS)
 
 test: setup
-	$(BIN)/python -m tests.run_all
+	$(BIN)/python -m tests.run_all $(ARGS)
 
 lint: setup
 	$(BIN)/ruff check .

@@ -1,6 +1,5 @@
 """Panda over real python-can buses: virtual (one process) and udp_multicast (several processes)."""
 import random
-import subprocess
 import time
 
 import can
@@ -9,8 +8,7 @@ import pytest
 from panda_shim.panda import CanPort, Panda, udp_multicast_channels
 from panda_shim.safety import SafetyMode
 from selfdrive.car.honda.values import CruiseButtons
-from selfdrive.messaging import PubMaster, SubMaster, can_list_to_can_capnp, new_message
-from tests.conftest import PYTHON
+from tests.panda.roundtrip import pandad_roundtrip
 from tests.panda.safety_harness import Harness
 from tools.sim.civic_can import CarInputs, CivicCanEmitter
 
@@ -97,45 +95,4 @@ def test_udp_multicast_port_drops_own_frames(mcast_channels):
 
 
 def test_pandad_process_over_udp_multicast(py_env, mcast_channels):
-  """pandad in its own process; the car side here: frames both ways, safety enforced."""
-  args = [PYTHON, "-m", "panda_shim.pandad", "--interface", "udp_multicast"]
-  for b, ch in mcast_channels.items():
-    args += ["--channel", f"{b}={ch}"]
-  proc = subprocess.Popen(args, env=py_env)
-  car = CanPort("udp_multicast", mcast_channels[1])
-  sm = SubMaster(["can", "pandaStates"])
-  pm = PubMaster(["sendcan", "controlsState", "longitudinalPlan"])
-  emit, h = CivicCanEmitter(), Harness()
-  try:
-    time.sleep(1.0)
-    inputs = CarInputs(v=20.0)
-    seen_ids, states, car_rx = set(), [], []
-    uds_at_start = []
-    t0 = time.monotonic()
-    for frame in range(400):
-      inputs.buttons = CruiseButtons.DECEL_SET if 200 <= frame < 208 else CruiseButtons.NONE
-      for addr, dat, _ in emit.frames(frame, inputs):
-        car.send(addr, dat)
-      pm.send("controlsState", new_message("controlsState"))
-      if frame % 5 == 0:
-        pm.send("longitudinalPlan", new_message("longitudinalPlan"))
-      if frame > 300:
-        pm.send("sendcan", can_list_to_can_capnp([h.acc_frame(-1.0), (0x123, bytes(8), 1)], "sendcan"))
-      sm.update(0)
-      for m in sm.msgs["can"]:
-        seen_ids |= {c.address for c in m.event.can}
-      if sm.updated["pandaStates"]:
-        states.append(sm["pandaStates"][0])
-      while (m := car.recv(0)) is not None:
-        (uds_at_start if frame < 50 else car_rx).append(m.arbitration_id)
-      time.sleep(max(0.0, t0 + (frame + 1) * 0.01 - time.monotonic()))
-    assert {0x158, 0x17C, 0x296, 0x326} <= seen_ids
-    assert 0x18DAB0F1 in uds_at_start                    # radar silenced at start-up
-    assert states and states[-1].safetyModel == "HONDA_BOSCH_LONG"
-    assert states[-1].controlsAllowed
-    assert 0x1DF in car_rx and 0x123 not in car_rx     # the allowed command went out, the other never did
-    assert states[-1].txBlocked > 0
-  finally:
-    proc.terminate()
-    assert proc.wait(timeout=10) == 0
-    car.shutdown()
+  pandad_roundtrip("udp_multicast", mcast_channels, py_env)
