@@ -75,7 +75,7 @@ def vcan_tests(args: list[str]) -> int:
 def main(argv: list[str]) -> int:
   only_vcan = "--vcan-only" in argv
   args = [a for a in argv if a != "--vcan-only"]
-  rc = 0 if only_vcan else pytest(["-m", "not vcan", *args])
+  rc = 0 if only_vcan else pytest(["-m", "not vcan", f"--ignore={VCAN_TESTS}", *args])
   if not args or only_vcan:   # a filtered run (`make test ARGS=...`) is not the whole suite
     rc = vcan_tests([]) or rc
   return rc

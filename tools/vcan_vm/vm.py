@@ -165,7 +165,8 @@ def run(cmd: list[str], timeout_s: float = 600.0, cwd: Path | None = None) -> in
 
 
 def main(argv: list[str] | None = None) -> int:
-  ap = argparse.ArgumentParser(prog="vcan_vm", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+  ap = argparse.ArgumentParser(prog="vcan_vm", description=__doc__,
+                               formatter_class=argparse.RawDescriptionHelpFormatter)
   sub = ap.add_subparsers(dest="what", required=True)
   b = sub.add_parser("build")
   b.add_argument("--force", action="store_true")
