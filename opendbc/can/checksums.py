@@ -2,26 +2,29 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import lru_cache
 
 ChecksumFn = Callable[[int, bytes], int]
+_NIBBLE_SUM = [(b & 0xF) + (b >> 4) for b in range(256)]
+
+
+@lru_cache(maxsize=4096)
+def _address_nibbles(address: int) -> int:
+  s = 0
+  while address:
+    s += address & 0xF
+    address >>= 4
+  return s
 
 
 def honda_checksum(address: int, dat: bytes) -> int:
   """4 bits: every nibble of the address and of the data, except only the high nibble of the
   last byte (the low nibble holds the checksum); (8 - sum) & 0xF, +3 for 29-bit ids."""
-  s = 0
-  extended = address > 0x7FF
-  addr = address
-  while addr:
-    s += addr & 0xF
-    addr >>= 4
-  last = len(dat) - 1
-  for i, b in enumerate(dat):
-    if i == last:
-      b >>= 4
-    s += (b & 0xF) + (b >> 4)
+  if not dat:
+    return (8 - _address_nibbles(address) + (3 if address > 0x7FF else 0)) & 0xF
+  s = _address_nibbles(address) + sum(map(_NIBBLE_SUM.__getitem__, dat[:-1])) + (dat[-1] >> 4)
   s = 8 - s
-  if extended:
+  if address > 0x7FF:
     s += 3
   return s & 0xF
 

@@ -12,7 +12,7 @@ import difflib
 import re
 import warnings
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cached_property, lru_cache
 from pathlib import Path
 
 import cantools
@@ -43,6 +43,16 @@ class SignalSpec:
   maximum: float | None
   shift: int           # position of the lsb in the frame read as one integer (big- or little-endian)
   mask: int
+
+  @cached_property
+  def raw_bounds(self) -> tuple[int, int]:
+    if self.is_signed:
+      return -(1 << (self.size - 1)), (1 << (self.size - 1)) - 1
+    return 0, self.mask
+
+  @cached_property
+  def has_range(self) -> bool:
+    return self.minimum is not None and self.maximum is not None and (self.minimum != 0 or self.maximum != 0)
 
   def raw(self, dat: bytes) -> int:
     """This signal's raw integer in a frame (sign-extended when signed)."""

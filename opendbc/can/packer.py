@@ -12,18 +12,14 @@ _RANGE_TOL = 1e-9
 def phys_to_raw(msg: MessageSpec, sig: SignalSpec, value: float) -> int:
   """Round half-up to the signal's raw integer; ValueError when outside its range (never wraps)."""
   v = float(value)
-  if math.isnan(v) or math.isinf(v):
+  if not math.isfinite(v):
     raise ValueError(f"{msg.name}.{sig.name}: value {value!r} is not a finite number")
-  lo, hi = sig.minimum, sig.maximum
-  if lo is not None and hi is not None and (lo != 0 or hi != 0):
+  if sig.has_range:
     tol = abs(sig.factor) * _RANGE_TOL + _RANGE_TOL
-    if v < lo - tol or v > hi + tol:
-      raise ValueError(f"{msg.name}.{sig.name}: value {value} outside its range [{lo}, {hi}]")
+    if v < sig.minimum - tol or v > sig.maximum + tol:
+      raise ValueError(f"{msg.name}.{sig.name}: value {value} outside its range [{sig.minimum}, {sig.maximum}]")
   raw = math.floor((v - sig.offset) / sig.factor + 0.5)
-  if sig.is_signed:
-    lo_raw, hi_raw = -(1 << (sig.size - 1)), (1 << (sig.size - 1)) - 1
-  else:
-    lo_raw, hi_raw = 0, sig.mask
+  lo_raw, hi_raw = sig.raw_bounds
   if not lo_raw <= raw <= hi_raw:
     raise ValueError(f"{msg.name}.{sig.name}: value {value} (raw {raw}) does not fit in {sig.size} "
                      f"{'signed' if sig.is_signed else 'unsigned'} bits [{lo_raw}, {hi_raw}]")

@@ -65,6 +65,7 @@ class CANParser:
     self.can_invalid_cnt = CAN_INVALID_CNT
     self.last_nonempty_nanos = 0
     self.first_nanos = 0
+    self._last_updated: set[int] = set()
     self.errors: Counter[str] = Counter()         # checksum, counter, length, unknown_address
     self.errors_by_address: defaultdict[int, Counter[str]] = defaultdict(Counter)
 
@@ -75,8 +76,8 @@ class CANParser:
   def update(self, frames, sendcan: bool = False) -> set[int]:
     """frames: [(nanos, [(address, dat, bus), ...]), ...]. Returns the addresses updated."""
     updated: set[int] = set()
-    for st in self.states.values():
-      for v in st.all_values.values():
+    for addr in self._last_updated:   # vl_all holds only this update's values
+      for v in self.states[addr].all_values.values():
         v.clear()
     for nanos, packet in frames:
       if not self.first_nanos:
@@ -97,6 +98,7 @@ class CANParser:
       if on_bus:
         self.last_nonempty_nanos = nanos
       self._update_valid(nanos)
+    self._last_updated = updated
     return updated
 
   def _error(self, address: int, kind: str) -> None:

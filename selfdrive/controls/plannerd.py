@@ -15,9 +15,12 @@ class Plannerd:
   trigger = ("radarState",)
   rate_hz = 20.0
 
-  def __init__(self, CP, mpc_solver: str = "auto"):
+  def __init__(self, CP, mpc_solver: str = "auto", record_solve_time: bool = True):
     self.CP = CP
     self.planner = make_planner(CP, mpc_solver)
+    # Wall-clock solve times make logs differ run to run; the lockstep simulator turns them off
+    # so the same inputs give byte-identical logs (bench/mpc.py measures solver time).
+    self.record_solve_time = record_solve_time
 
   def step(self, sm, t: float) -> list[tuple[str, object]]:
     cs, lead = sm["carState"], sm["radarState"].leadOne
@@ -33,7 +36,7 @@ class Plannerd:
     lp.vTarget, lp.aTarget = float(plan.v_target), float(plan.a_target)
     lp.vStart, lp.aStart = float(plan.v_start), float(plan.a_start)
     lp.source = plan.source
-    lp.solverExecutionTime = float(plan.solve_time)
+    lp.solverExecutionTime = float(plan.solve_time) if self.record_solve_time else 0.0
     lp.hasLead = bool(plan.has_lead)
     lp.aTargetMin, lp.aTargetMax = float(plan.a_min), float(plan.a_max)
     lp.mpcSolutionValid = bool(plan.valid)

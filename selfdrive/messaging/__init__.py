@@ -10,8 +10,9 @@ The transport is an explicit `context`: `ZmqContext()` (default, ipc or loopback
 """
 from __future__ import annotations
 
-from collections import deque
+from bisect import bisect_left
 from collections.abc import Iterable, Sequence
+from functools import cache, lru_cache
 
 from selfdrive.messaging.context import Context, InMemoryContext, Message, ZmqContext, default_context
 from selfdrive.messaging.schema import log, log_from_bytes
@@ -48,6 +49,7 @@ def can_list_to_can_capnp(frames, msgtype: str = "can"):
   return msg
 
 
+@cache
 def _is_list(service: str) -> bool:
   return log.Event.schema.fields[service].proto.slot.type.which() == "list"
 
@@ -92,7 +94,7 @@ class SubMaster:
     self.logMonoTime = dict.fromkeys(self.services, 0)
     self.raw: dict[str, Message | None] = dict.fromkeys(self.services)
     self.msgs: dict[str, list[Message]] = {s: [] for s in self.services}  # every message of the last update
-    self._recv_times = {s: deque(maxlen=64) for s in self.services}
+    self._recv_times: dict[str, list[float]] = {s: [] for s in self.services}
     self.data = {s: getattr(new_message(s).as_reader(), s) for s in self.services}
 
   def __getitem__(self, service: str):
@@ -120,7 +122,10 @@ class SubMaster:
         self.rcv_time[s] = cur_time
         self.rcv_frame[s] = self.frame
         self.recv_count[s] += len(received)
-        self._recv_times[s].extend([cur_time] * len(received))
+        times = self._recv_times[s]
+        times.extend([cur_time] * len(received))
+        if len(times) > 256:
+          del times[:-128]
       self._update_checks(s, cur_time)
 
   def _update_checks(self, s: str, cur_time: float) -> None:
@@ -131,12 +136,16 @@ class SubMaster:
       self.freq_ok[s] = seen
       return
     self.alive[s] = seen and (cur_time - self.rcv_time[s]) < ALIVE_PERIODS / rate
-    window = max(1.0, 5.0 / rate)
-    times = [t for t in self._recv_times[s] if cur_time - t <= window]
-    if not self.alive[s] or len(times) < 2 or times[-1] <= times[0]:
+    if not self.alive[s]:
       self.freq_ok[s] = False
       return
-    measured = (len(times) - 1) / (times[-1] - times[0])
+    times = self._recv_times[s]
+    first = bisect_left(times, cur_time - max(1.0, 5.0 / rate))   # receive times are sorted
+    n = len(times) - first
+    if n < 2 or times[-1] <= times[first]:
+      self.freq_ok[s] = False
+      return
+    measured = (n - 1) / (times[-1] - times[first])
     self.freq_ok[s] = abs(measured / rate - 1.0) <= FREQ_TOLERANCE
 
   def all_alive(self, services: Iterable[str] | None = None) -> bool:

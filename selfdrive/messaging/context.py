@@ -162,6 +162,8 @@ class _MemPublisher(Publisher):
     msg = Message(data)
     for sub in self.bus._subs[self.service]:
       sub.queue.append(msg)
+    for tap in self.bus._taps:
+      tap.append((self.service, msg))
 
 
 class InMemoryContext(Context):
@@ -170,6 +172,7 @@ class InMemoryContext(Context):
   def __init__(self, t_ns: int = 0):
     self.t_ns = t_ns
     self._subs: dict[str, list[_MemSubscriber]] = {}
+    self._taps: list[deque] = []
 
   def now_ns(self) -> int:
     return self.t_ns
@@ -189,6 +192,12 @@ class InMemoryContext(Context):
   def wait(self, subs: list[Subscriber], timeout_ms: int) -> None:
     # Nothing can arrive while we wait: the caller drives every publisher in this process.
     return
+
+  def tap(self) -> deque:
+    """Every message of every service, in publish order, as (service, Message): the logger's view."""
+    q: deque = deque()
+    self._taps.append(q)
+    return q
 
 
 _default: Context | None = None

@@ -42,7 +42,8 @@ class RadarData:
 
 class RadarInterface:
   def __init__(self, CP):
-    msgs = [(f"LEAD_TRACK_{i}", 20) for i in range(NUM_TRACK_MSGS)] + [("RADAR_STATUS", 20)]
+    # Tracks come and go with targets: only RADAR_STATUS, which closes every scan, must be on time.
+    msgs = [(f"LEAD_TRACK_{i}", 0) for i in range(NUM_TRACK_MSGS)] + [("RADAR_STATUS", 20)]
     self.cp = CANParser(str(CP.radarDbcName), msgs, CanBus.radar)
     self.updated_tracks: set[int] = set()
     self.dropped = 0

@@ -1,0 +1,198 @@
+"""Lockstep simulation: the real step classes of every follower, one process, true clocks.
+
+Each follower is a full stack on its own in-memory bus: MemoryPanda (the safety model) + pandad,
+card, radard, plannerd, controlsd, and its SimulatedCivic. Every 10 ms tick, in a fixed order:
+car frames -> pandad -> card (carState) -> radard -> plannerd -> controlsd -> card (sendcan),
+then the frames pandad let through reach the car, then every vehicle integrates. Radar
+measurements use the states at the start of the tick, so the order of vehicles does not matter.
+Deterministic: the same configuration and seed give byte-identical rlogs.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from panda_shim.panda import MemoryPanda
+from panda_shim.pandad import Pandad
+from selfdrive.car.card import Card
+from selfdrive.car.honda.interface import CarInterface
+from selfdrive.common.daemon import StepRunner
+from selfdrive.common.realtime import DT_CTRL
+from selfdrive.controls.controlsd import Controlsd
+from selfdrive.controls.plannerd import Plannerd
+from selfdrive.controls.radard import Radard
+from selfdrive.loggerd.logwriter import RouteWriter
+from selfdrive.messaging import InMemoryContext, PubMaster, new_message
+from selfdrive.messaging.services import SERVICES
+from tools.sim.simulated_civic import (
+  ActuatorModel,
+  ButtonPress,
+  RadarModel,
+  SimulatedCivic,
+  VehicleState,
+)
+
+ENGAGE_AT_S = 1.0
+
+
+@dataclass
+class VehicleConfig:
+  """One follower: its stack's configuration and its simulated car."""
+  planner: str = "linear"
+  preset: str = "default"
+  overrides: dict = field(default_factory=dict)   # CarParams fields by dotted path
+  actuator: ActuatorModel = field(default_factory=ActuatorModel)
+  radar: RadarModel = field(default_factory=RadarModel)
+
+  def car_params(self):
+    return CarInterface.get_params(preset=self.preset, planner=self.planner, overrides=self.overrides)
+
+  def equilibrium_gap(self, v: float) -> float:
+    """The spacing (m) this planner holds at constant speed v behind a lead at v."""
+    pp = self.car_params().plannerParams
+    if self.planner == "linear":
+      return pp.jamDistance + pp.linearTimeHeadway * v
+    if self.planner == "mpc":
+      return pp.jamDistance + pp.mpcTimeHeadway * v
+    v0 = max(pp.cruiseSpeed, v + 0.1)
+    return float((pp.idmS0 + v * pp.idmT) / np.sqrt(1.0 - (v / v0) ** pp.idmDelta))
+
+
+TRACE_FIELDS = ("x", "v", "a", "gap", "v_lead", "v_target", "a_target", "v_start", "a_start", "v_pid", "a_pid",
+                "p", "i", "f", "control", "gb", "state", "enabled", "accel_command")
+
+
+class VehicleStack:
+  def __init__(self, index: int, cfg: VehicleConfig, car: SimulatedCivic, log_root: Path | None,
+               mpc_solver: str = "auto"):
+    self.index, self.cfg, self.car = index, cfg, car
+    self.ctx = InMemoryContext()
+    CP = cfg.car_params()
+    self.panda = MemoryPanda(clock=lambda: self.ctx.now_ns() / 1e9)
+    self.tap = self.ctx.tap()
+    self.pandad = StepRunner(Pandad(self.panda, CP), self.ctx, "pandad")
+    self.card = StepRunner(Card(CP), self.ctx, "card")
+    self.radard = StepRunner(Radard(CP), self.ctx, "radard")
+    self.plannerd = StepRunner(Plannerd(CP, mpc_solver, record_solve_time=False), self.ctx, "plannerd")
+    self.controlsd = StepRunner(Controlsd(CP), self.ctx, "controlsd")
+    self.sim_pm = PubMaster(["simState"], context=self.ctx)
+    self.writer = RouteWriter(log_root, f"vehicle{index}") if log_root is not None else None
+    self.trace: dict[str, list] = {k: [] for k in TRACE_FIELDS}
+    self._plan = self._ctl = None
+
+  def tick(self, t: float, lead: VehicleState) -> None:
+    self.ctx.set_time(t)
+    self.panda.deliver(self.car.frames(t, lead))
+    self.pandad.run_once(t)
+    self.card.run_once(t)
+    self.radard.run_once(t)
+    self.plannerd.run_once(t)
+    self.controlsd.run_once(t)
+    self.card.run_once(t)
+    self.car.receive(t, self.panda.take_tx())
+    self._publish_truth(lead)
+    self._record(lead)
+
+  def _publish_truth(self, lead: VehicleState) -> None:
+    msg = new_message("simState")
+    s, car = msg.simState, self.car.state
+    s.vehicleIndex, s.x, s.v, s.a = self.index, car.x, car.v, car.a
+    s.leadX, s.leadV = lead.x - lead.length, lead.v
+    s.accelCommand, s.engaged, s.ignoredFrames = self.car.accel_command, self.car.engaged, self.car.ignored_frames
+    self.sim_pm.send("simState", msg)
+
+  def _record(self, lead: VehicleState) -> None:
+    while self.tap:
+      service, m = self.tap.popleft()
+      if self.writer is not None and SERVICES[service].logged:
+        self.writer.write(m.data, self.ctx.t_ns)
+      if service == "longitudinalPlan":
+        self._plan = m.event.longitudinalPlan
+      elif service == "controlsState":
+        self._ctl = m.event.controlsState
+    tr, car, plan, ctl = self.trace, self.car.state, self._plan, self._ctl
+    tr["x"].append(car.x)
+    tr["v"].append(car.v)
+    tr["a"].append(car.a)
+    tr["gap"].append(lead.x - lead.length - car.x)
+    tr["v_lead"].append(lead.v)
+    tr["accel_command"].append(self.car.accel_command)
+    for key, src, name in (("v_target", plan, "vTarget"), ("a_target", plan, "aTarget"), ("v_start", plan, "vStart"),
+                           ("a_start", plan, "aStart"), ("v_pid", ctl, "vPid"), ("a_pid", ctl, "aPid"),
+                           ("p", ctl, "upAccelCmd"), ("i", ctl, "uiAccelCmd"), ("f", ctl, "ufAccelCmd"),
+                           ("control", ctl, "control"), ("gb", ctl, "gb")):
+      tr[key].append(getattr(src, name) if src is not None else np.nan)
+    tr["state"].append(ctl.longControlState.raw if ctl is not None else 0)
+    tr["enabled"].append(bool(ctl.enabled) if ctl is not None else False)
+
+  def close(self) -> None:
+    if self.writer is not None:
+      self.writer.close()
+
+
+@dataclass
+class PlatoonResult:
+  t: np.ndarray
+  lead_x: np.ndarray
+  lead_v: np.ndarray
+  lead_a: np.ndarray
+  followers: list[dict[str, np.ndarray]]
+  configs: list[VehicleConfig]
+  log_dirs: list[Path]
+  disturbance_start: float
+  disturbance_end: float
+
+  @property
+  def collision(self) -> bool:
+    return any(bool(np.any(f["gap"] <= 0.0)) for f in self.followers)
+
+
+class Platoon:
+  """A scenario lead plus followers; follower i's virtual radar sees vehicle i-1."""
+
+  def __init__(self, scenario, configs: list[VehicleConfig], duration_s: float, seed: int = 0,
+               log_root: Path | None = None, mpc_solver: str = "auto", engage_at_s: float = ENGAGE_AT_S):
+    self.scenario, self.configs, self.duration_s = scenario, configs, duration_s
+    v0 = scenario.speed(0.0)
+    self.lead = VehicleState(x=0.0, v=v0)
+    self.stacks: list[VehicleStack] = []
+    ahead = self.lead
+    for i, cfg in enumerate(configs, start=1):
+      x = ahead.x - ahead.length - cfg.equilibrium_gap(v0)
+      car = SimulatedCivic(VehicleState(x=x, v=v0), replace(cfg.actuator), replace(cfg.radar),
+                           [ButtonPress(engage_at_s)], seed=seed * 1000 + i)
+      root = (Path(log_root) / f"vehicle{i}") if log_root is not None else None
+      self.stacks.append(VehicleStack(i, cfg, car, root, mpc_solver))
+      ahead = car.state
+
+  def run(self, progress: Callable[[float], None] | None = None) -> PlatoonResult:
+    n = int(round(self.duration_s / DT_CTRL))
+    lead_x, lead_v, lead_a = np.zeros(n), np.zeros(n), np.zeros(n)
+    try:
+      for k in range(n):
+        t = k * DT_CTRL
+        lead_x[k], lead_v[k], lead_a[k] = self.lead.x, self.lead.v, self.lead.a
+        leads = [replace(self.lead)] + [replace(s.car.state) for s in self.stacks[:-1]]
+        for stack, ahead in zip(self.stacks, leads):
+          stack.tick(t, ahead)
+        v_next = max(self.scenario.speed(t + DT_CTRL), 0.0)
+        self.lead.a = (v_next - self.lead.v) / DT_CTRL
+        self.lead.v = v_next
+        self.lead.x += v_next * DT_CTRL
+        for stack in self.stacks:
+          stack.car.advance(t)
+        if progress is not None and k % 100 == 0:
+          progress((k + 1) / n)
+    finally:
+      for s in self.stacks:
+        s.close()
+    if progress is not None:
+      progress(1.0)
+    followers = [{k: np.asarray(v) for k, v in s.trace.items()} for s in self.stacks]
+    start = getattr(self.scenario, "t_start", getattr(self.scenario, "t_step", 0.0))
+    return PlatoonResult(np.arange(n) * DT_CTRL, lead_x, lead_v, lead_a, followers, self.configs,
+                         [s.writer.root for s in self.stacks if s.writer is not None], float(start),
+                         float(min(self.scenario.disturbance_end, self.duration_s)))
