@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from bisect import bisect_left
 from collections.abc import Iterable, Sequence
-from functools import cache, lru_cache
+from functools import cache
 
 from selfdrive.messaging.context import Context, InMemoryContext, Message, ZmqContext, default_context
 from selfdrive.messaging.schema import log, log_from_bytes

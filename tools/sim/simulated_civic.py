@@ -92,7 +92,7 @@ class SimulatedCivic:
 
   def receive(self, t: float, frames) -> None:
     """Frames the stack put on the car's buses (through the panda)."""
-    for addr, dat, bus in frames:
+    for addr, dat, _bus in frames:
       if addr == hondacan.RADAR_UDS_ADDR:
         self._uds(t, dat)
     updated = self.parser.update([(int(round(t * 1e9)), frames)])
