@@ -13,7 +13,7 @@ import json
 
 from panda_shim.safety import SafetyMode
 from selfdrive.car.honda import hondacan
-from selfdrive.messaging import can_list_to_can_capnp, new_message
+from selfdrive.messaging import can_capnp_to_list, can_list_to_can_capnp, new_message
 
 CONTROLS_TIMEOUT_S = 0.05
 PLAN_TIMEOUT_S = 0.10
@@ -53,7 +53,7 @@ class Pandad:
     if not host_problem:
       self.panda.send_heartbeat()
     for m in sm.msgs["sendcan"]:
-      self.panda.can_send_many([(c.address, c.dat, c.src) for c in m.event.sendcan])
+      self.panda.can_send_many(can_capnp_to_list(m, "sendcan"))
     out = [("can", can_list_to_can_capnp(self.panda.can_recv()))]
 
     h = self.panda.health()

@@ -10,7 +10,7 @@ import argparse
 from selfdrive.car.honda.carcontroller import CarController
 from selfdrive.car.honda.carstate import CarState
 from selfdrive.common.daemon import run_daemon
-from selfdrive.messaging import can_list_to_can_capnp, new_message
+from selfdrive.messaging import can_capnp_to_list, can_list_to_can_capnp, new_message
 
 CAR_PARAMS_PERIOD_S = 50.0
 
@@ -37,8 +37,7 @@ class Card:
       msg.carParams = self.CP
       out.append(("carParams", msg))
     if sm.updated["can"]:
-      frames = [(c.address, c.dat, c.src) for c in sm["can"]]
-      self.cp.update([(sm.logMonoTime["can"], frames)])
+      self.cp.update([(m.event.logMonoTime, can_capnp_to_list(m)) for m in sm.msgs["can"]])
       msg = self.CS.update(self.cp)
       self.last_car_state = msg.carState
       out.append(("carState", msg))

@@ -13,7 +13,7 @@ from selfdrive.car.honda.radar_interface import RadarInterface
 from selfdrive.common.daemon import run_daemon
 from selfdrive.common.realtime import DT_PLAN
 from selfdrive.common.simple_kalman import KF1D
-from selfdrive.messaging import new_message
+from selfdrive.messaging import can_capnp_to_list, new_message
 
 LEAD_KF_GAIN = (0.1988689, 0.28555364)  # openpilot's steady-state gain at 20 Hz
 LANE_HALF_WIDTH = 1.8                    # m
@@ -59,9 +59,7 @@ class Radard:
     self.tracks: dict[int, Track] = {}
 
   def step(self, sm, t: float) -> list[tuple[str, object]]:
-    can = sm["can"]
-    packets = [(sm.logMonoTime["can"], [(c.address, c.dat, c.src) for c in can])]
-    data = self.radar.update(packets)
+    data = self.radar.update([(m.event.logMonoTime, can_capnp_to_list(m)) for m in sm.msgs["can"]])
     if data is None:
       return []
     v_ego = float(sm["carState"].vEgo)

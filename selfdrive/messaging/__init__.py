@@ -22,7 +22,8 @@ ALIVE_PERIODS = 10          # a service is dead after 10 expected periods withou
 FREQ_TOLERANCE = 0.2        # freq_ok: measured rate within +-20% of the table's rate
 
 __all__ = [
-  "log", "new_message", "log_from_bytes", "can_list_to_can_capnp", "PubMaster", "SubMaster", "Context", "ZmqContext",
+  "log", "new_message", "log_from_bytes", "can_list_to_can_capnp", "can_capnp_to_list",
+  "PubMaster", "SubMaster", "Context", "ZmqContext",
   "InMemoryContext", "Message", "SERVICES", "get_service",
 ]
 
@@ -47,6 +48,14 @@ def can_list_to_can_capnp(frames, msgtype: str = "can"):
   for c, (addr, dat, bus) in zip(getattr(msg, msgtype), frames):
     c.address, c.dat, c.src = addr, dat, bus
   return msg
+
+
+def can_capnp_to_list(msg: Message, msgtype: str = "can") -> list[tuple[int, bytes, int]]:
+  """The frames (address, data, bus) of a received can/sendcan Message, decoded once and shared by
+  every consumer of that message (card and radard both read each `can`)."""
+  if msg.frames_cache is None:
+    msg.frames_cache = [(c._get("address"), c._get("dat"), c._get("src")) for c in getattr(msg.event, msgtype)]
+  return msg.frames_cache
 
 
 @cache

@@ -19,11 +19,12 @@ from selfdrive.messaging.services import get_service
 
 class Message:
   """One received message: its bytes and (parsed on first use) its Event reader."""
-  __slots__ = ("data", "_event")
+  __slots__ = ("data", "_event", "frames_cache")
 
   def __init__(self, data: bytes, event=None):
     self.data = data
     self._event = event
+    self.frames_cache = None  # can/sendcan frames as tuples, decoded once for every consumer
 
   @property
   def event(self):

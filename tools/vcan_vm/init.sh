@@ -15,7 +15,6 @@ mount -t 9p -o trans=virtio,version=9p2000.L,msize=262144 result /result
 mount -t proc proc /newroot/proc
 mount -t sysfs sys /newroot/sys
 mount -t devtmpfs dev /newroot/dev
-mount -t tmpfs tmpfs /newroot/tmp
 mkdir -p /newroot/dev/shm /newroot/vcan_result
 mount -t tmpfs tmpfs /newroot/dev/shm
 mount --bind /result /newroot/vcan_result

@@ -94,10 +94,19 @@ def _cpio(entries: list[tuple[str, int, bytes]]) -> bytes:
   return out.getvalue()
 
 
+def _inputs_stamp() -> str:
+  """What the cached image was built from: the init script and the module list."""
+  import hashlib
+  h = hashlib.sha256(Path(__file__).with_name("init.sh").read_bytes())
+  h.update(" ".join(MODULES).encode())
+  return h.hexdigest()[:16]
+
+
 def build(force: bool = False) -> Path:
-  """Make build/vcan_vm/{vmlinux, initramfs.cpio.gz}; cached."""
-  vmlinux, initrd = BUILD / "vmlinux", BUILD / "initramfs.cpio.gz"
-  if vmlinux.exists() and initrd.exists() and not force:
+  """Make build/vcan_vm/{vmlinux, initramfs.cpio.gz}; cached until init.sh or MODULES change."""
+  vmlinux, initrd, stamp = BUILD / "vmlinux", BUILD / "initramfs.cpio.gz", BUILD / "inputs.stamp"
+  fresh = stamp.exists() and stamp.read_text().strip() == _inputs_stamp()
+  if vmlinux.exists() and initrd.exists() and fresh and not force:
     return BUILD
   BUILD.mkdir(parents=True, exist_ok=True)
   pkg = kernel_package()
@@ -118,6 +127,7 @@ def build(force: bool = False) -> Path:
     entries += [(f"modules/{m}.ko", 0o100644, index[m].read_bytes()) for m in order]
     initrd.write_bytes(gzip.compress(_cpio(entries), compresslevel=6))
     (BUILD / "kernel.txt").write_text(f"{pkg} {kver}\nmodules: {' '.join(order)}\n")
+  stamp.write_text(_inputs_stamp() + "\n")
   return BUILD
 
 
