@@ -9,6 +9,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
   "sim": ("tools.sim.cli", "run the simulated platoon (lockstep, full CAN path) and write a report"),
   "loggerd": ("selfdrive.loggerd.loggerd", "record every logged service to rlog segments"),
   "logcat": ("tools.lib.logcat", "print the events of an rlog file, segment or route"),
+  "replay": ("tools.replay.cli", "recorded drives: export, plot, fit-actuator, process replay, redrive, play"),
 }
 
 

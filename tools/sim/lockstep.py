@@ -66,11 +66,14 @@ TRACE_FIELDS = ("x", "v", "a", "gap", "v_lead", "v_target", "a_target", "v_start
 
 
 class VehicleStack:
-  def __init__(self, index: int, cfg: VehicleConfig, car: SimulatedCivic, log_root: Path | None,
-               mpc_solver: str = "auto"):
+  """`car`: anything with frames(t, lead) -> frames and receive(t, frames): a SimulatedCivic, or a
+  recording played back (tools/replay/redrive.py)."""
+
+  def __init__(self, index: int, cfg: VehicleConfig, car, log_root: Path | None, mpc_solver: str = "auto",
+               CP=None, route: str | None = None):
     self.index, self.cfg, self.car = index, cfg, car
     self.ctx = InMemoryContext()
-    CP = cfg.car_params()
+    CP = CP if CP is not None else cfg.car_params()
     self.panda = MemoryPanda(clock=lambda: self.ctx.now_ns() / 1e9)
     self.tap = self.ctx.tap()
     self.pandad = StepRunner(Pandad(self.panda, CP), self.ctx, "pandad")
@@ -79,11 +82,12 @@ class VehicleStack:
     self.plannerd = StepRunner(Plannerd(CP, mpc_solver, record_solve_time=False), self.ctx, "plannerd")
     self.controlsd = StepRunner(Controlsd(CP), self.ctx, "controlsd")
     self.sim_pm = PubMaster(["simState"], context=self.ctx)
-    self.writer = RouteWriter(log_root, f"vehicle{index}") if log_root is not None else None
+    self.writer = RouteWriter(log_root, route or f"vehicle{index}") if log_root is not None else None
     self.trace: dict[str, list] = {k: [] for k in TRACE_FIELDS}
     self._plan = self._ctl = None
 
-  def tick(self, t: float, lead: VehicleState) -> None:
+  def tick(self, t: float, lead: VehicleState | None) -> None:
+    """One 10 ms step. `lead` is the ground truth ahead (None when the car is a recording)."""
     self.ctx.set_time(t)
     self.panda.deliver(self.car.frames(t, lead))
     self.pandad.run_once(t)
@@ -93,7 +97,8 @@ class VehicleStack:
     self.controlsd.run_once(t)
     self.card.run_once(t)
     self.car.receive(t, self.panda.take_tx())
-    self._publish_truth(lead)
+    if lead is not None:
+      self._publish_truth(lead)
     self._record(lead)
 
   def _publish_truth(self, lead: VehicleState) -> None:
@@ -104,7 +109,7 @@ class VehicleStack:
     s.accelCommand, s.engaged, s.ignoredFrames = self.car.accel_command, self.car.engaged, self.car.ignored_frames
     self.sim_pm.send("simState", msg)
 
-  def _record(self, lead: VehicleState) -> None:
+  def _record(self, lead: VehicleState | None) -> None:
     while self.tap:
       service, m = self.tap.popleft()
       if self.writer is not None and SERVICES[service].logged:
@@ -113,6 +118,8 @@ class VehicleStack:
         self._plan = m.event.longitudinalPlan
       elif service == "controlsState":
         self._ctl = m.event.controlsState
+    if lead is None:
+      return
     tr, car, plan, ctl = self.trace, self.car.state, self._plan, self._ctl
     tr["x"].append(car.x)
     tr["v"].append(car.v)
