@@ -68,9 +68,12 @@ def test_python_can_format_round_trip(tmp_path, suffix):
     cmap = {c + 1: c for c in range(3)} | {str(c + 1): c for c in range(3)}
   if suffix == ".csv":             # python-can's CSV has no channel column: everything is one bus
     cmap = None
-  got = read_capture(path, cmap)
+  with warnings.catch_warnings():
+    warnings.simplefilter("error", CaptureWarning)   # a complete file reads without any warning
+    got = read_capture(path, cmap)
   assert len(got) == len(frames)
-  assert [(int(a), d) for a, d in zip(got.address, got.data)] == [(int(a), d) for a, d in zip(frames.address, frames.data)]
+  expected = [(int(a), d) for a, d in zip(frames.address, frames.data)]
+  assert [(int(a), d) for a, d in zip(got.address, got.data)] == expected
   if suffix != ".csv":
     assert got.bus.tolist() == frames.bus.tolist()
   np.testing.assert_allclose(got.t - got.t[0], frames.t - frames.t[0], atol=2e-3)
@@ -83,16 +86,16 @@ def test_unknown_capture_format_lists_accepted(tmp_path):
     read_capture(p)
 
 
-def test_truncated_capture_keeps_what_is_readable(tmp_path):
+@pytest.mark.parametrize("suffix", [".blf", ".asc", ".log"])
+def test_truncated_capture_keeps_what_is_readable_and_warns(tmp_path, suffix):
   frames = _sim_frames()
-  path = tmp_path / "cut.blf"
+  path = tmp_path / f"cut{suffix}"
   with can.Logger(str(path)) as w:
     for t, a, d in zip(frames.t, frames.address, frames.data):
       w.on_message_received(can.Message(timestamp=float(t), arbitration_id=int(a), data=d, channel=1))
   data = path.read_bytes()
-  path.write_bytes(data[: len(data) // 2])
-  with warnings.catch_warnings(record=True) as caught:
-    warnings.simplefilter("always", CaptureWarning)
+  path.write_bytes(data[: len(data) // 2 + 7])
+  with pytest.warns(CaptureWarning, match=rf"cut{suffix}: (read \d+ frames, then the file ends early|stopped after)"):
     got = read_capture(path)
   assert 0 < len(got) < len(frames)
   assert [int(a) for a in got.address] == [int(a) for a in frames.address[: len(got)]]
@@ -147,7 +150,8 @@ def test_capture_of_another_car_is_a_clear_error(tmp_path):
   t = np.load(d / "raw_can_t.npy")
   n = 5000
   frames = CanFrames(t[:n], addrs[:n], [bytes(x).ljust(8, b"\0") for x in datas[:n]], src[:n], "rav4")
-  with pytest.raises(ValueError, match=r"none of its \d+ CAN ids .* is a message of DBC honda_civic.*WHEEL_SPEEDS share"):
+  wrong_car = r"none of its \d+ CAN ids .* is a message of DBC honda_civic.*WHEEL_SPEEDS share"
+  with pytest.raises(ValueError, match=wrong_car):
     check_dbc_matches(frames, "honda_civic_hatchback_ex_2017_can_generated")
   check_dbc_matches(frames, "toyota_rav4_2017_pt_subset")   # the right DBC is fine
   table = add_signals({"t_s": t[:n:50]}, frames, "toyota_rav4_2017_pt_subset", ["SPEED.SPEED"], bus=0)

@@ -93,8 +93,9 @@ def read_capture(path: str | Path, channel_map: dict | None = None) -> CanFrames
     raise FileNotFoundError(f"{path}: no such capture")
   t, addr, data, bus = [], [], [], []
   n = 0
+  reader = can.LogReader(str(path))
   try:
-    for msg in can.LogReader(str(path)):
+    for msg in reader:
       n += 1
       if msg.is_error_frame or msg.is_remote_frame:
         continue
@@ -109,9 +110,33 @@ def read_capture(path: str | Path, channel_map: dict | None = None) -> CanFrames
   except Exception as e:  # python-can readers raise many types on damaged files
     warnings.warn(f"{path}: stopped after frame {n} of a damaged capture: {type(e).__name__}: {e}",
                   CaptureWarning, stacklevel=2)
+  else:
+    problem = _incomplete(path, reader, n)
+    if problem:
+      warnings.warn(f"{path}: read {n} frames, then the file ends early: {problem}", CaptureWarning, stacklevel=2)
+  finally:
+    stop = getattr(reader, "stop", None)
+    if stop is not None:
+      stop()
   order = np.argsort(np.asarray(t, dtype=float), kind="stable")
   return CanFrames(np.asarray(t, dtype=float)[order], np.asarray(addr, dtype=np.int64)[order],
                    [data[i] for i in order], np.asarray(bus, dtype=np.int64)[order], str(path))
+
+
+def _incomplete(path: Path, reader, n: int) -> str:
+  """Formats whose readers stop silently on a cut file: check what the file says it holds."""
+  suffix = path.suffix.lower()
+  if suffix == ".blf":
+    expected = getattr(reader, "object_count", 0)
+    if expected and n < expected:
+      return f"its header promises {expected} objects (cut short?)"
+  if suffix == ".asc":
+    with open(path, "rb") as f:
+      f.seek(max(0, path.stat().st_size - 200))
+      tail = f.read().decode(errors="replace").strip().splitlines()
+    if not tail or not tail[-1].strip().lower().startswith("end triggerblock"):
+      return "no closing 'End TriggerBlock' line (cut short?)"
+  return ""
 
 
 def frames_from_events(events, source: str = "rlog") -> CanFrames:
