@@ -10,14 +10,20 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
+import time
+from collections import deque
 
 from panda_shim.safety import SafetyMode
 from selfdrive.car.honda import hondacan
 from selfdrive.messaging import can_capnp_to_list, can_list_to_can_capnp, new_message
 
 CONTROLS_TIMEOUT_S = 0.05
-PLAN_TIMEOUT_S = 0.10
-SILENCE_STEPS = 10          # 100 ms in ELM327 mode while the radar goes quiet
+PLAN_TIMEOUT_S = 0.08       # 1.6 plan periods: a dead plannerd stops output within 100 ms
+ACC_CONTROL = 0x1DF
+POWERTRAIN_BUS = 1
+SILENCE_STEPS = 10          # the radar must be quiet this many steps (100 ms) before the car's mode is armed
+SILENCE_RETRY_STEPS = 10    # re-send the UDS silencing every 100 ms while the radar still talks
 PANDA_STATES_PERIOD = 10    # steps -> 10 Hz
 
 
@@ -31,12 +37,15 @@ class Pandad:
     self.panda = panda
     self.CP = CP
     self.frame = 0
+    self.quiet_steps = 0        # steps without the stock radar's ACC frames, while silencing
+    self.armed = False
     self.no_output_reason = "starting"
-    if CP.openpilotLongitudinalControl:
-      self.panda.set_safety_mode(SafetyMode.ELM327)
-      self.panda.can_send_many(hondacan.radar_disable_frames())
-    else:
-      self.panda.set_safety_mode(SafetyMode.NO_OUTPUT)
+    self.last_can_t: float | None = None
+    self.can_to_can_ms: deque[float] = deque(maxlen=2000)
+    self.forwarded = 0
+    # Silence the Bosch radar in the diagnostics-only mode first: the car's own mode latches a relay
+    # malfunction the moment it hears the radar's ACC frames, so it is armed only once they stop.
+    self.panda.set_safety_mode(SafetyMode.ELM327 if CP.openpilotLongitudinalControl else SafetyMode.NO_OUTPUT)
 
   def _host_ok(self, sm, t: float) -> str:
     """Empty when the host may drive; otherwise why not."""
@@ -46,23 +55,54 @@ class Pandad:
       return "plan_stale"
     return ""
 
+  def forward(self, sm, t: float, now: float | None = None) -> None:
+    """Send the received sendcan through the safety model, only while the host is healthy."""
+    if not sm.msgs["sendcan"]:
+      return
+    if self._host_ok(sm, t):
+      return   # a dead controlsd or plannerd: nothing goes out, heartbeat or not
+    for m in sm.msgs["sendcan"]:
+      frames = can_capnp_to_list(m, "sendcan")
+      self.forwarded += self.panda.can_send_many(frames)
+      if now is not None and self.last_can_t is not None and any(f[0] == ACC_CONTROL for f in frames):
+        self.can_to_can_ms.append((now - self.last_can_t) * 1000.0)
+
   def step(self, sm, t: float) -> list[tuple[str, object]]:
-    if self.frame == SILENCE_STEPS and self.CP.openpilotLongitudinalControl:
+    self.forward(sm, t)
+    return self.rx_step(sm, t)
+
+  def _silence_radar(self, frames) -> None:
+    if self.armed or not self.CP.openpilotLongitudinalControl:
+      return
+    car_talking = any(bus == POWERTRAIN_BUS for _, _, bus in frames)
+    if any(addr == ACC_CONTROL and bus < 128 for addr, _, bus in frames) or not car_talking:
+      self.quiet_steps = 0   # the radar still talks, or the car is not on the bus yet: not armed
+    else:
+      self.quiet_steps += 1
+    if self.quiet_steps >= SILENCE_STEPS:
       self.panda.set_safety_mode(SafetyMode.HONDA_BOSCH_LONG)
+      self.armed = True
+    elif self.frame % SILENCE_RETRY_STEPS == 0:
+      self.panda.can_send_many(hondacan.radar_disable_frames())
+
+  def rx_step(self, sm, t: float, now: float | None = None) -> list[tuple[str, object]]:
+    """The 10 ms part: silence the radar / arm the safety mode, heartbeat, publish what the car
+    sent, pandaStates."""
     host_problem = self._host_ok(sm, t)
     if not host_problem:
       self.panda.send_heartbeat()
-    for m in sm.msgs["sendcan"]:
-      self.panda.can_send_many(can_capnp_to_list(m, "sendcan"))
-    out = [("can", can_list_to_can_capnp(self.panda.can_recv()))]
+    frames = self.panda.can_recv()
+    self._silence_radar(frames)
+    out = [("can", can_list_to_can_capnp(frames))]
+    self.last_can_t = now
 
     h = self.panda.health()
     if h.relay_malfunction:
       reason = "relay_malfunction"
     elif h.heartbeat_lost:
       reason = f"heartbeat_lost:{host_problem or 'recovered'}"
-    elif self.frame < SILENCE_STEPS:
-      reason = "starting"
+    elif not self.armed and self.CP.openpilotLongitudinalControl:
+      reason = "silencing_radar"
     elif host_problem:
       reason = host_problem
     elif not h.controls_allowed:
@@ -78,6 +118,9 @@ class Pandad:
       ps.heartbeatLost, ps.relayMalfunction, ps.busErrors = h.heartbeat_lost, h.relay_malfunction, h.bus_errors
       ps.gasPressed, ps.brakePressed = h.gas_pressed, h.brake_pressed
       ps.noOutputReason = reason
+      if self.can_to_can_ms:
+        lat = sorted(self.can_to_can_ms)
+        ps.canToCanP50Ms, ps.canToCanP99Ms = lat[len(lat) // 2], lat[int(0.99 * (len(lat) - 1))]
       out.append(("pandaStates", msg))
     self.frame += 1
     return out
@@ -94,10 +137,50 @@ def parse_channels(items: list[str]) -> dict[int, str]:
   return out
 
 
+def run_pandad(step: Pandad) -> int:
+  """Real time: `can` every 10 ms; a sendcan is forwarded the moment it arrives (low CAN-in ->
+  CAN-out latency), not at the next tick."""
+  from selfdrive.messaging import PubMaster, SubMaster
+  stop = {"requested": False}
+
+  def request_stop(signum, frame):
+    stop["requested"] = True
+
+  signal.signal(signal.SIGINT, request_stop)
+  signal.signal(signal.SIGTERM, request_stop)
+  sm = SubMaster(list(step.subscribes), poll=["sendcan"])
+  pm = PubMaster(list(step.publishes))
+  timing = PubMaster(["processTiming"], name="pandad")
+  period = 1.0 / step.rate_hz
+  next_tick = time.monotonic()
+  last_tick, periods, last_report = None, deque(maxlen=1000), 0.0
+  while not stop["requested"]:
+    sm.update(int(max(0.0, next_tick - time.monotonic()) * 1000))
+    now = time.monotonic()
+    step.forward(sm, now, now)
+    if now < next_tick:
+      continue
+    next_tick = max(next_tick + period, now - period)
+    if last_tick is not None:
+      periods.append(now - last_tick)
+    last_tick = now
+    sm.msgs["sendcan"] = []
+    for service, msg in step.rx_step(sm, now, time.monotonic()):
+      pm.send(service, msg)
+    if now - last_report >= 1.0 and periods:
+      last_report = now
+      jit = sorted(abs(p - period) * 1000.0 for p in periods)
+      msg = new_message("processTiming")
+      pt = msg.processTiming
+      pt.name, pt.periodMs = "pandad", sum(periods) / len(periods) * 1000.0
+      pt.jitterMs, pt.jitterP50Ms = jit[int(0.99 * (len(jit) - 1))], jit[len(jit) // 2]
+      timing.send("processTiming", msg)
+  return 0
+
+
 def main(argv: list[str] | None = None) -> int:
   from panda_shim.panda import DEFAULT_CHANNELS, Panda
   from selfdrive.car.car_helpers import add_car_args, car_params_from_args
-  from selfdrive.common.daemon import run_daemon
   p = argparse.ArgumentParser(prog="pandad", description=__doc__)
   p.add_argument("--interface", default="socketcan", help="python-can interface (socketcan, udp_multicast, ...)")
   p.add_argument("--channel", action="append", default=[], metavar="BUS=CHANNEL",
@@ -107,7 +190,7 @@ def main(argv: list[str] | None = None) -> int:
   a = p.parse_args(argv)
   panda = Panda(a.interface, parse_channels(a.channel) or DEFAULT_CHANNELS, json.loads(a.bus_kwargs))
   try:
-    return run_daemon(Pandad(panda, car_params_from_args(a)), name="pandad")
+    return run_pandad(Pandad(panda, car_params_from_args(a)))
   finally:
     panda.close()
 

@@ -42,14 +42,16 @@ class StepRunner:
   def triggered(self) -> bool:
     return self.step.trigger is None or any(self.sm.updated[s] for s in self.step.trigger)
 
-  def run_once(self, t: float, timeout_ms: int = 0) -> bool:
-    """Take pending messages; run the step if it is due. True when it ran."""
+  def run_once(self, t: float, timeout_ms: int = 0) -> list[str]:
+    """Take pending messages; run the step if it is due. The services it published."""
     self.sm.update(timeout_ms)
     if not self.triggered():
-      return False
+      return []
+    sent = []
     for service, msg in self.step.step(self.sm, t):
       self.pm.send(service, msg)
-    return True
+      sent.append(service)
+    return sent
 
 
 class _Stop:
@@ -65,21 +67,21 @@ def run_daemon(step: Step, context: Context | None = None, name: str | None = No
   signal.signal(signal.SIGINT, stop)
   signal.signal(signal.SIGTERM, stop)
   runner = StepRunner(step, context, name)
-  timing = PubMaster(["processTiming"], context=runner.context) if "processTiming" not in step.publishes else None
+  timing = PubMaster(["processTiming"], context=runner.context, name=runner.name)
   rk = Ratekeeper(step.rate_hz)
   last_report = 0.0
   clock = runner.context.now_ns
+  primary = step.publishes[0]
   while not stop.requested:
     if step.trigger is None:
       runner.run_once(clock() / 1e9)
       rk.keep_time()
-    else:
-      # Event-driven: wake on the trigger, measure the period between runs.
-      if runner.run_once(clock() / 1e9, timeout_ms=100):
-        t = clock() / 1e9
-        if rk._last_start is not None:
-          rk.periods.append(t - rk._last_start)
-        rk._last_start = t
+    elif primary in runner.run_once(clock() / 1e9, timeout_ms=100):
+      # Event-driven: the period is the time between publications of the primary output.
+      t = clock() / 1e9
+      if rk._last_start is not None:
+        rk.periods.append(t - rk._last_start)
+      rk._last_start = t
     t = clock() / 1e9
     if timing is not None and t - last_report >= 1.0:
       last_report = t
@@ -89,6 +91,7 @@ def run_daemon(step: Step, context: Context | None = None, name: str | None = No
       msg.processTiming.periodMs = rk.period_ms
       msg.processTiming.lagMs = rk.lag * 1000.0
       msg.processTiming.jitterMs = jit[int(0.99 * (len(jit) - 1))] if jit else 0.0
+      msg.processTiming.jitterP50Ms = jit[int(0.50 * (len(jit) - 1))] if jit else 0.0
       timing.send("processTiming", msg)
   sys.stdout.flush()
   return 0

@@ -14,10 +14,12 @@ from selfdrive.controls.lib.longcontrol import LongControl
 from selfdrive.messaging import new_message
 
 PLAN_STALE_S = 0.5
+MISMATCH_S = 0.3        # engaged while the panda does not allow controls for this long: disengage
+ENGAGE_BUTTONS = ("decelCruise", "accelCruise")
 
 
 class Controlsd:
-  subscribes = ("carState", "longitudinalPlan")
+  subscribes = ("carState", "longitudinalPlan", "pandaStates")
   publishes = ("carControl", "controlsState")
   trigger = ("carState",)
   rate_hz = 100.0
@@ -28,6 +30,7 @@ class Controlsd:
     self.enabled = False
     self.prev_cruise_enabled = False
     self.disengage_reason = ""
+    self.mismatch_since: float | None = None
 
   def _faults(self, sm, cs, plan_age: float) -> str:
     if cs.brakePressed:
@@ -44,13 +47,28 @@ class Controlsd:
       return "car_state_invalid"
     return ""
 
+  def _mismatch(self, sm, t: float) -> str:
+    """The panda refuses controls while we are engaged (it missed the engagement, or a safety rule
+    fired that the car state does not show): openpilot's controlsMismatch."""
+    states = sm["pandaStates"]
+    if not self.enabled or sm.recv_count["pandaStates"] == 0 or not len(states) or states[0].controlsAllowed:
+      self.mismatch_since = None
+      return ""
+    if self.mismatch_since is None:
+      self.mismatch_since = t
+    return "controls_mismatch" if t - self.mismatch_since > MISMATCH_S else ""
+
   def step(self, sm, t: float) -> list[tuple[str, object]]:
     cs, plan = sm["carState"], sm["longitudinalPlan"]
     plan_age = t - sm.logMonoTime["longitudinalPlan"] / 1e9
     cruise = bool(cs.cruiseState.enabled)
-    fault = self._faults(sm, cs, plan_age)
-    if cruise and not self.prev_cruise_enabled and not fault:
+    fault = self._faults(sm, cs, plan_age) or self._mismatch(sm, t)
+    # Engage on cruise's rising edge, or on a SET/RESUME release while cruise is on (a second press
+    # after a refused or dropped engagement).
+    pressed = any(not e.pressed and str(e.type) in ENGAGE_BUTTONS for e in cs.buttonEvents)
+    if cruise and (not self.prev_cruise_enabled or pressed) and not fault and not self.enabled:
       self.enabled, self.disengage_reason = True, ""
+      self.mismatch_since = None
     if self.enabled and not cruise:
       self.enabled, self.disengage_reason = False, "cruise_off"
     if self.enabled and fault:

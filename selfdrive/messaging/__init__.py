@@ -64,9 +64,11 @@ def _is_list(service: str) -> bool:
 
 
 class PubMaster:
-  def __init__(self, services: Sequence[str], context: Context | None = None):
+  """`name`: this publisher's name, for services several processes publish (processTiming)."""
+
+  def __init__(self, services: Sequence[str], context: Context | None = None, name: str | None = None):
     self.context = context or default_context()
-    self.sock = {s: self.context.publisher(get_service(s) and s) for s in services}
+    self.sock = {s: self.context.publisher(get_service(s) and s, name) for s in services}
 
   def send(self, service: str, msg) -> None:
     """Publish a builder (stamped with the context's clock) or already-serialized bytes."""

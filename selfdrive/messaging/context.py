@@ -54,7 +54,7 @@ class Context(ABC):
   def now_ns(self) -> int: ...
 
   @abstractmethod
-  def publisher(self, service: str) -> Publisher: ...
+  def publisher(self, service: str, name: str | None = None) -> Publisher: ...
 
   @abstractmethod
   def subscriber(self, service: str) -> Subscriber: ...
@@ -72,22 +72,26 @@ def ipc_dir() -> Path:
   return root / os.environ.get("LONGPILOT_PREFIX", "default")
 
 
-def service_address(service: str) -> str:
-  """ipc://<ipc_dir>/<service> by default; LONGPILOT_MSG_TRANSPORT=tcp uses 127.0.0.1:<port>."""
-  if os.environ.get("LONGPILOT_MSG_TRANSPORT", "ipc") == "tcp":
+def service_address(service: str, publisher: str | None = None) -> str:
+  """ipc://<ipc_dir>/<service>[.<publisher>] by default; LONGPILOT_MSG_TRANSPORT=tcp uses
+  127.0.0.1:<port> (single-publisher services only)."""
+  if os.environ.get("LONGPILOT_MSG_TRANSPORT", "ipc") == "tcp" and publisher is None:
     port = get_service(service).port + int(os.environ.get("LONGPILOT_PORT_OFFSET", "0"))
     return f"tcp://127.0.0.1:{port}"
   d = ipc_dir()
   d.mkdir(parents=True, exist_ok=True)
-  return f"ipc://{d / service}"
+  return f"ipc://{d / service}" + (f".{publisher}" if publisher else "")
 
 
 class _ZmqPublisher(Publisher):
-  def __init__(self, ctx: zmq.Context, service: str):
+  def __init__(self, ctx: zmq.Context, service: str, name: str | None = None):
+    publishers = get_service(service).publishers
+    if publishers and name not in publishers:
+      raise ValueError(f"service {service!r} has named publishers {publishers}: publish it as one of them")
     self.sock = ctx.socket(zmq.PUB)
     self.sock.setsockopt(zmq.SNDHWM, 1000)
     self.sock.setsockopt(zmq.LINGER, 0)
-    self.sock.bind(service_address(service))
+    self.sock.bind(service_address(service, name if publishers else None))
 
   def send(self, data: bytes, builder) -> None:
     self.sock.send(data, copy=False)
@@ -102,7 +106,8 @@ class _ZmqSubscriber(Subscriber):
     self.sock.setsockopt(zmq.RCVHWM, 1000)
     self.sock.setsockopt(zmq.LINGER, 0)
     self.sock.setsockopt(zmq.SUBSCRIBE, b"")
-    self.sock.connect(service_address(service))
+    for name in get_service(service).publishers or (None,):
+      self.sock.connect(service_address(service, name))
 
   def recv_all(self) -> list[Message]:
     out = []
@@ -123,8 +128,8 @@ class ZmqContext(Context):
   def now_ns(self) -> int:
     return time.monotonic_ns()
 
-  def publisher(self, service: str) -> Publisher:
-    return _ZmqPublisher(self.zmq, service)
+  def publisher(self, service: str, name: str | None = None) -> Publisher:
+    return _ZmqPublisher(self.zmq, service, name)
 
   def subscriber(self, service: str) -> Subscriber:
     return _ZmqSubscriber(self.zmq, service)
@@ -181,7 +186,7 @@ class InMemoryContext(Context):
   def set_time(self, t_s: float) -> None:
     self.t_ns = int(round(t_s * 1e9))
 
-  def publisher(self, service: str) -> Publisher:
+  def publisher(self, service: str, name: str | None = None) -> Publisher:
     self._subs.setdefault(service, [])
     return _MemPublisher(self, service)
 

@@ -214,6 +214,8 @@ struct PandaState {
   noOutputReason @9 :Text;
   gasPressed @10 :Bool;
   brakePressed @11 :Bool;
+  canToCanP50Ms @12 :Float32;   # a `can` batch published -> the ACC_CONTROL it caused sent
+  canToCanP99Ms @13 :Float32;
 }
 
 # Ground truth of a simulated vehicle (not available on a real car).
@@ -227,13 +229,15 @@ struct SimState {
   accelCommand @6 :Float64;  # ACCEL_COMMAND the car accepted, m/s^2
   engaged @7 :Bool;
   ignoredFrames @8 :UInt32;  # ACC frames the car rejected (checksum/counter)
+  t @9 :Float64;             # s, simulation time
 }
 
 struct ProcessTiming {
   name @0 :Text;
   periodMs @1 :Float32;
   lagMs @2 :Float32;
-  jitterMs @3 :Float32;
+  jitterMs @3 :Float32;     # p99 of |period - nominal|
+  jitterP50Ms @4 :Float32;
 }
 
 struct ManagerState {

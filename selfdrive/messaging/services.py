@@ -10,6 +10,11 @@ class Service:
   port: int          # loopback TCP port (tcp transport) and the ipc name's suffix
   rate_hz: float     # expected publish rate; 0 = event-driven (no alive/freq checks)
   logged: bool
+  publishers: tuple[str, ...] = ()  # several publishers: each binds <service>.<name>; subscribers hear all
+
+
+# processTiming: one per daemon (each reports its own loop period and lag).
+TIMING_PUBLISHERS = ("pandad", "card", "radard", "plannerd", "controlsd")
 
 
 _BASE_PORT = 8100
@@ -32,7 +37,8 @@ _TABLE: list[tuple[str, float, bool]] = [
 ]
 
 SERVICES: dict[str, Service] = {
-  name: Service(_BASE_PORT + i, rate, logged) for i, (name, rate, logged) in enumerate(_TABLE)
+  name: Service(_BASE_PORT + i, rate, logged, TIMING_PUBLISHERS if name == "processTiming" else ())
+  for i, (name, rate, logged) in enumerate(_TABLE)
 }
 
 

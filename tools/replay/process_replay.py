@@ -53,7 +53,8 @@ CONFIGS = {c.name: c for c in (
   ProcessConfig("card", _card, ("can", "carControl"), ("carState", "sendcan")),
   ProcessConfig("radard", _radard, ("can", "carState"), ("radarState",)),
   ProcessConfig("plannerd", _plannerd, ("carState", "radarState"), ("longitudinalPlan",)),
-  ProcessConfig("controlsd", _controlsd, ("carState", "longitudinalPlan"), ("carControl", "controlsState")),
+  ProcessConfig("controlsd", _controlsd, ("carState", "longitudinalPlan", "pandaStates"),
+                ("carControl", "controlsState")),
 )}
 
 

@@ -107,6 +107,7 @@ class VehicleStack:
     s.vehicleIndex, s.x, s.v, s.a = self.index, car.x, car.v, car.a
     s.leadX, s.leadV = lead.x - lead.length, lead.v
     s.accelCommand, s.engaged, s.ignoredFrames = self.car.accel_command, self.car.engaged, self.car.ignored_frames
+    s.t = self.ctx.t_ns / 1e9
     self.sim_pm.send("simState", msg)
 
   def _record(self, lead: VehicleState | None) -> None:

@@ -1,0 +1,162 @@
+"""manager: starts every process of the stack, watches them, stops them all on SIGINT/SIGTERM.
+
+  longpilot manager --sim       the simulated Civic on a CAN bus between processes (vcan0..2 where
+                                they exist, else udp_multicast), the stack unchanged
+  longpilot manager --device    SocketCAN can0/can1/can2 on the car (--channel to change)
+
+A process that exits is logged with its exit code, and the stack goes to a safe state instead of
+driving on: controlsd is stopped, so pandad forwards nothing (pandaStates says why); the other
+processes keep running so the log records what happened. No process outlives the manager.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from panda_shim.panda import DEFAULT_CHANNELS, udp_multicast_channels
+from selfdrive.loggerd.logwriter import new_route_name
+from selfdrive.manager.process_config import PROCESSES, SAFE_STATE_KILL, ProcessSpec
+from selfdrive.messaging import PubMaster, new_message
+
+STOP_TIMEOUT_S = 5.0
+DEFAULT_UDP_PORT = 43200
+
+
+def vcan_available() -> bool:
+  return all(Path(f"/sys/class/net/vcan{i}").exists() for i in range(3))
+
+
+def can_config(mode: str, interface: str | None, channels: list[str], udp_port: int) -> tuple[str, list[str]]:
+  if channels:
+    return interface or "socketcan", channels
+  if mode == "device":
+    return interface or "socketcan", [f"{b}={c}" for b, c in DEFAULT_CHANNELS.items()]
+  if (interface in (None, "socketcan")) and vcan_available():
+    return "socketcan", [f"{b}=vcan{b}" for b in (0, 1, 2)]
+  return "udp_multicast", [f"{b}={c}" for b, c in udp_multicast_channels(udp_port).items()]
+
+
+class Manager:
+  def __init__(self, specs: list[ProcessSpec], argv_for, env: dict | None = None):
+    self.specs = specs
+    self.argv_for = argv_for
+    self.env = env or dict(os.environ)
+    self.procs: dict[str, subprocess.Popen] = {}
+    self.exit_codes: dict[str, int] = {}
+    self.safe_state = False
+    self.pm = PubMaster(["managerState"])
+
+  def start(self) -> None:
+    for spec in self.specs:
+      cmd = [sys.executable, "-m", spec.module, *self.argv_for(spec)]
+      self.procs[spec.name] = subprocess.Popen(cmd, env=self.env)
+      print(f"manager: started {spec.name} (pid {self.procs[spec.name].pid})", flush=True)
+
+  def check(self) -> None:
+    for name, p in self.procs.items():
+      if name in self.exit_codes or p.poll() is None:
+        continue
+      self.exit_codes[name] = p.returncode
+      print(f"manager: {name} exited with code {p.returncode}", flush=True)
+      if not self.safe_state:
+        self.safe_state = True
+        print(f"manager: {name} is gone: safe state, stopping {', '.join(SAFE_STATE_KILL)} (no longitudinal output)",
+              flush=True)
+        for victim in SAFE_STATE_KILL:
+          v = self.procs.get(victim)
+          if v is not None and v.poll() is None:
+            v.terminate()
+
+  def publish_state(self) -> None:
+    msg = new_message("managerState")
+    lst = msg.managerState.init("processes", len(self.procs))
+    for entry, (name, p) in zip(lst, self.procs.items()):
+      entry.name, entry.pid = name, p.pid
+      entry.running = p.poll() is None
+      entry.exitCode = p.returncode if p.returncode is not None else 0
+    self.pm.send("managerState", msg)
+
+  def stop(self) -> None:
+    for p in reversed(list(self.procs.values())):
+      if p.poll() is None:
+        p.terminate()
+    deadline = time.monotonic() + STOP_TIMEOUT_S
+    for name, p in self.procs.items():
+      try:
+        p.wait(timeout=max(0.0, deadline - time.monotonic()))
+      except subprocess.TimeoutExpired:
+        print(f"manager: {name} did not stop in {STOP_TIMEOUT_S:.0f} s: killing it", flush=True)
+        p.kill()
+        p.wait()
+
+
+def main(argv: list[str] | None = None) -> int:
+  from selfdrive.car.car_helpers import add_car_args
+  ap = argparse.ArgumentParser(prog="longpilot manager", description=__doc__,
+                               formatter_class=argparse.RawDescriptionHelpFormatter)
+  mode = ap.add_mutually_exclusive_group(required=True)
+  mode.add_argument("--sim", action="store_const", dest="mode", const="sim")
+  mode.add_argument("--device", action="store_const", dest="mode", const="device")
+  ap.add_argument("--interface", default=None,
+                  help="python-can interface (default: socketcan; sim: vcan or udp_multicast)")
+  ap.add_argument("--channel", action="append", default=[], metavar="BUS=CHANNEL")
+  ap.add_argument("--udp-port", type=int, default=DEFAULT_UDP_PORT, help="sim over udp_multicast: base port (3 used)")
+  ap.add_argument("--log-root", type=Path, default=Path("out/realdata"))
+  ap.add_argument("--duration", type=float, default=None, help="stop after this many seconds")
+  ap.add_argument("--scenario", default="oscillation", help="sim: the lead's scenario")
+  ap.add_argument("--sim-arg", action="append", default=[], help="extra argument for the simulated car (repeatable)")
+  add_car_args(ap)
+  a = ap.parse_args(argv)
+  interface, channels = can_config(a.mode, a.interface, a.channel, a.udp_port)
+  car_args = ["--car", a.car, "--planner", a.planner, "--preset", a.preset]
+  car_args += [x for p in a.param for x in ("--param", p)]
+  can_args = ["--interface", interface] + [x for c in channels for x in ("--channel", c)]
+  route = new_route_name()
+
+  def argv_for(spec: ProcessSpec) -> list[str]:
+    args = []
+    if spec.car_args:
+      args += car_args
+    if spec.can_args:
+      args += can_args
+    if spec.name == "loggerd":
+      args += ["--root", str(a.log_root), "--route", route]
+    if spec.name == "simcar":
+      args += ["--scenario", a.scenario, "--planner", a.planner, *a.sim_arg]
+    return args
+
+  specs = [s for s in PROCESSES if a.mode == "sim" or not s.sim_only]
+  mgr = Manager(specs, argv_for)
+  stop = {"requested": False}
+
+  def request_stop(signum, frame):
+    stop["requested"] = True
+
+  signal.signal(signal.SIGINT, request_stop)
+  signal.signal(signal.SIGTERM, request_stop)
+  print(f"manager: {a.mode} mode, CAN over {interface} ({', '.join(channels)}), logs in {a.log_root / route}--<n>",
+        flush=True)
+  t0 = time.monotonic()
+  mgr.start()
+  last_state = 0.0
+  try:
+    while not stop["requested"] and (a.duration is None or time.monotonic() - t0 < a.duration):
+      mgr.check()
+      if time.monotonic() - last_state >= 1.0:
+        last_state = time.monotonic()
+        mgr.publish_state()
+      time.sleep(0.1)
+  finally:
+    mgr.stop()
+  print("manager: stopped", flush=True)
+  crashed = {n: c for n, c in mgr.exit_codes.items() if c not in (0, -signal.SIGTERM)}
+  return 1 if crashed else 0
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())

@@ -1,0 +1,114 @@
+"""The simulated Civic as a real-time process on real CAN buses (the manager's sim mode).
+
+Every 10 ms it sends the car's frames (and the lead tracks) on the python-can buses, takes what
+pandad sent back, and integrates one step; a scenario lead drives ahead. It publishes simState
+(ground truth) over ZMQ. Fault injection for tests: silence the CAN, corrupt checksums or skip
+counters on the car's ENGINE_DATA after a given time.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import time
+
+from panda_shim.panda import CanPort
+from panda_shim.pandad import parse_channels
+from selfdrive.common.realtime import DT_CTRL, Ratekeeper
+from selfdrive.messaging import PubMaster, new_message
+from tools.sim.lockstep import VehicleConfig
+from tools.sim.scenarios import SCENARIOS, make_scenario
+from tools.sim.simulated_civic import ActuatorModel, ButtonPress, SimulatedCivic, VehicleState
+
+ENGINE_DATA = 0x158
+REPRESS_S = 3.0   # not engaged yet (the stack was still starting): press SET again, as a driver would
+
+
+def _inject(frames, t: float, a) -> list:
+  if a.silence_after is not None and t >= a.silence_after:
+    return []
+  out = []
+  for addr, dat, bus in frames:
+    if addr == ENGINE_DATA and a.bad_checksum_after is not None and t >= a.bad_checksum_after:
+      dat = dat[:-1] + bytes([dat[-1] ^ 0x01])
+    if addr == ENGINE_DATA and a.counter_skip_after is not None and t >= a.counter_skip_after:
+      dat = dat[:-1] + bytes([dat[-1] ^ 0x10])   # flips a counter bit, checksum no longer matches either
+      dat = dat[:-1] + bytes([(dat[-1] & 0xF0) | _honda_checksum_nibble(addr, dat)])
+    out.append((addr, dat, bus))
+  return out
+
+
+def _honda_checksum_nibble(addr: int, dat: bytes) -> int:
+  from opendbc.can.checksums import honda_checksum
+  return honda_checksum(addr, dat)
+
+
+def main(argv: list[str] | None = None) -> int:
+  p = argparse.ArgumentParser(prog="simcar", description=__doc__)
+  p.add_argument("--interface", default="udp_multicast")
+  p.add_argument("--channel", action="append", default=[], metavar="BUS=CHANNEL")
+  p.add_argument("--scenario", choices=[*SCENARIOS, "csv"], default="oscillation")
+  p.add_argument("--lead-csv", default=None)
+  p.add_argument("--planner", default="linear", help="the follower's planner, to start at its equilibrium gap")
+  p.add_argument("--actuator-strength", type=float, default=1.0)
+  p.add_argument("--engage-at", type=float, default=2.0, help="s after start: the SET press")
+  p.add_argument("--duration", type=float, default=None)
+  p.add_argument("--silence-after", type=float, default=None)
+  p.add_argument("--bad-checksum-after", type=float, default=None)
+  p.add_argument("--counter-skip-after", type=float, default=None)
+  p.add_argument("--t-start", type=float, default=None, help="override the scenario's disturbance start, s")
+  a = p.parse_args(argv)
+
+  params = {"t_start": a.t_start} if a.t_start is not None and a.scenario != "csv" else {}
+  scenario = make_scenario(a.scenario, a.lead_csv, **params)
+  v0 = scenario.speed(0.0)
+  gap = VehicleConfig(a.planner).equilibrium_gap(v0)
+  lead = VehicleState(x=0.0, v=v0)
+  car = SimulatedCivic(VehicleState(x=-lead.length - gap, v=v0), ActuatorModel(a.actuator_strength),
+                       presses=[ButtonPress(a.engage_at)])
+  ports = {bus: CanPort(a.interface, ch) for bus, ch in parse_channels(a.channel).items()}
+  pm = PubMaster(["simState"])
+  stop = {"requested": False}
+  signal.signal(signal.SIGTERM, lambda *_: stop.update(requested=True))
+  signal.signal(signal.SIGINT, lambda *_: stop.update(requested=True))
+  rk = Ratekeeper(1.0 / DT_CTRL)
+  t0 = time.monotonic()
+  k = 0
+  next_press = a.engage_at + REPRESS_S
+  try:
+    while not stop["requested"]:
+      t = k * DT_CTRL
+      if a.duration is not None and t >= a.duration:
+        break
+      for addr, dat, bus in _inject(car.frames(t, lead), t, a):
+        ports[bus].send(addr, dat)
+      rx = []
+      for bus, port in ports.items():
+        while (m := port.recv(0)) is not None:
+          rx.append((m.arbitration_id, bytes(m.data), bus))
+      car.receive(t, rx)
+      if not car.engaged and t >= next_press:
+        car.presses.append(ButtonPress(t))
+        next_press = t + REPRESS_S
+      car.advance(t)
+      v_next = max(scenario.speed(t + DT_CTRL), 0.0)
+      lead.a, lead.v = (v_next - lead.v) / DT_CTRL, v_next
+      lead.x += v_next * DT_CTRL
+      msg = new_message("simState")
+      s = msg.simState
+      s.vehicleIndex, s.x, s.v, s.a = 1, car.state.x, car.state.v, car.state.a
+      s.leadX, s.leadV = lead.x - lead.length, lead.v
+      s.accelCommand, s.engaged, s.ignoredFrames = car.accel_command, car.engaged, car.ignored_frames
+      s.t = t
+      pm.send("simState", msg)
+      k += 1
+      # keep the simulated clock on the wall clock (a late step is not replayed twice)
+      rk.keep_time()
+      k = max(k, int((time.monotonic() - t0) / DT_CTRL))
+  finally:
+    for port in ports.values():
+      port.shutdown()
+  return 0
+
+
+if __name__ == "__main__":
+  raise SystemExit(main())
