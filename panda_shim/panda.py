@@ -62,21 +62,16 @@ class CanPort:
     self.bus.shutdown()
 
 
-class Panda:
-  def __init__(self, interface: str = "socketcan", channels: dict[int, str] | None = None,
-               bus_kwargs: dict | None = None, clock: Callable[[], float] = time.monotonic,
-               echo_tx: bool = True):
-    self.interface = interface
-    self.channels = dict(channels or DEFAULT_CHANNELS)
+class PandaBase:
+  """The panda API both backends share: safety mode, heartbeat, health around one PandaCore.
+  Subclasses move the frames: can_send_many (through the safety model) and can_recv."""
+
+  def __init__(self, clock: Callable[[], float]):
     self.core = PandaCore()
     self.clock = clock
-    self.echo_tx = echo_tx
-    kwargs = dict(bus_kwargs or {})
-    self.buses: dict[int, CanPort] = {num: CanPort(interface, ch, **kwargs) for num, ch in self.channels.items()}
-    self._echo: list[tuple[int, bytes, int]] = []
 
   def _t_us(self) -> int:
-    return int(self.clock() * 1e6)
+    return int(round(self.clock() * 1e6))
 
   def set_safety_mode(self, mode: SafetyMode | int | str, param: int = 0) -> None:
     self.core.set_safety_mode(mode, param)
@@ -86,6 +81,31 @@ class Panda:
 
   def can_send(self, addr: int, dat: bytes, bus: int) -> None:
     self.can_send_many([(addr, dat, bus)])
+
+  def can_send_many(self, frames) -> int:
+    raise NotImplementedError
+
+  def can_recv(self) -> list[tuple[int, bytes, int]]:
+    raise NotImplementedError
+
+  def health(self) -> Health:
+    return self.core.health()
+
+  def close(self) -> None:
+    pass
+
+
+class Panda(PandaBase):
+  def __init__(self, interface: str = "socketcan", channels: dict[int, str] | None = None,
+               bus_kwargs: dict | None = None, clock: Callable[[], float] = time.monotonic,
+               echo_tx: bool = True):
+    super().__init__(clock)
+    self.interface = interface
+    self.channels = dict(channels or DEFAULT_CHANNELS)
+    self.echo_tx = echo_tx
+    kwargs = dict(bus_kwargs or {})
+    self.buses: dict[int, CanPort] = {num: CanPort(interface, ch, **kwargs) for num, ch in self.channels.items()}
+    self._echo: list[tuple[int, bytes, int]] = []
 
   def can_send_many(self, frames) -> int:
     """Send the frames the safety model allows; returns how many went out."""
@@ -128,35 +148,19 @@ class Panda:
     echo, self._echo = self._echo, []
     return out + echo
 
-  def health(self) -> Health:
-    return self.core.health()
-
   def close(self) -> None:
     for bus in self.buses.values():
       bus.shutdown()
 
 
-class MemoryPanda:
+class MemoryPanda(PandaBase):
   """The same API over in-memory frame lists: the lockstep simulator's panda (no python-can
   overhead per frame; the safety path is the very same PandaCore)."""
 
   def __init__(self, clock: Callable[[], float]):
-    self.core = PandaCore()
-    self.clock = clock
+    super().__init__(clock)
     self.rx_queue: list[tuple[int, bytes, int]] = []
     self.tx_queue: list[tuple[int, bytes, int]] = []
-
-  def _t_us(self) -> int:
-    return int(round(self.clock() * 1e6))
-
-  def set_safety_mode(self, mode, param: int = 0) -> None:
-    self.core.set_safety_mode(mode, param)
-
-  def send_heartbeat(self) -> None:
-    self.core.heartbeat(self._t_us())
-
-  def can_send(self, addr: int, dat: bytes, bus: int) -> None:
-    self.can_send_many([(addr, dat, bus)])
 
   def can_send_many(self, frames) -> int:
     t = self._t_us()
@@ -180,9 +184,3 @@ class MemoryPanda:
     """Frames the panda put on the car's bus since the last call."""
     out, self.tx_queue = self.tx_queue, []
     return out
-
-  def health(self) -> Health:
-    return self.core.health()
-
-  def close(self) -> None:
-    pass

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import signal
 import time
 from collections import deque
 
@@ -140,21 +139,16 @@ def parse_channels(items: list[str]) -> dict[int, str]:
 def run_pandad(step: Pandad) -> int:
   """Real time: `can` every 10 ms; a sendcan is forwarded the moment it arrives (low CAN-in ->
   CAN-out latency), not at the next tick."""
+  from selfdrive.common.daemon import StopFlag
   from selfdrive.messaging import PubMaster, SubMaster
-  stop = {"requested": False}
-
-  def request_stop(signum, frame):
-    stop["requested"] = True
-
-  signal.signal(signal.SIGINT, request_stop)
-  signal.signal(signal.SIGTERM, request_stop)
+  stop = StopFlag()
   sm = SubMaster(list(step.subscribes), poll=["sendcan"])
   pm = PubMaster(list(step.publishes))
   timing = PubMaster(["processTiming"], name="pandad")
   period = 1.0 / step.rate_hz
   next_tick = time.monotonic()
   last_tick, periods, last_report = None, deque(maxlen=1000), 0.0
-  while not stop["requested"]:
+  while not stop.requested:
     sm.update(int(max(0.0, next_tick - time.monotonic()) * 1000))
     now = time.monotonic()
     step.forward(sm, now, now)

@@ -32,3 +32,13 @@ def parse_overrides(items: list[str]) -> dict:
 
 def car_params_from_args(a: argparse.Namespace):
   return CarInterface.get_params(a.car, preset=a.preset, planner=a.planner, overrides=parse_overrides(a.param))
+
+
+def car_daemon_main(prog: str, doc: str | None, make_step, argv: list[str] | None = None) -> int:
+  """The command line of a car daemon (card, radard, plannerd, controlsd): car options -> CarParams
+  -> the step class, run in real time."""
+  from selfdrive.common.daemon import run_daemon
+  p = argparse.ArgumentParser(prog=prog, description=doc)
+  add_car_args(p)
+  a = p.parse_args(argv)
+  return run_daemon(make_step(car_params_from_args(a)), name=prog)

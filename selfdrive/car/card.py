@@ -5,11 +5,8 @@ Event-driven on both inputs: a `can` batch from pandad updates the car state at 
 """
 from __future__ import annotations
 
-import argparse
-
 from selfdrive.car.honda.carcontroller import CarController
 from selfdrive.car.honda.carstate import CarState
-from selfdrive.common.daemon import run_daemon
 from selfdrive.messaging import can_capnp_to_list, can_list_to_can_capnp, new_message
 
 CAR_PARAMS_PERIOD_S = 50.0
@@ -47,11 +44,8 @@ class Card:
 
 
 def main(argv: list[str] | None = None) -> int:
-  from selfdrive.car.car_helpers import add_car_args, car_params_from_args
-  p = argparse.ArgumentParser(prog="card", description=__doc__)
-  add_car_args(p)
-  a = p.parse_args(argv)
-  return run_daemon(Card(car_params_from_args(a)), name="card")
+  from selfdrive.car.car_helpers import car_daemon_main
+  return car_daemon_main("card", __doc__, Card, argv)
 
 
 if __name__ == "__main__":

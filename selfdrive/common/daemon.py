@@ -54,8 +54,13 @@ class StepRunner:
     return sent
 
 
-class _Stop:
-  requested = False
+class StopFlag:
+  """Set by SIGINT/SIGTERM, so a loop ends cleanly (files closed, sockets shut, no traceback)."""
+
+  def __init__(self):
+    self.requested = False
+    signal.signal(signal.SIGINT, self)
+    signal.signal(signal.SIGTERM, self)
 
   def __call__(self, signum, frame):
     self.requested = True
@@ -63,9 +68,7 @@ class _Stop:
 
 def run_daemon(step: Step, context: Context | None = None, name: str | None = None) -> int:
   """Run `step` in real time until SIGINT/SIGTERM; reports its timing on processTiming at 1 Hz."""
-  stop = _Stop()
-  signal.signal(signal.SIGINT, stop)
-  signal.signal(signal.SIGTERM, stop)
+  stop = StopFlag()
   runner = StepRunner(step, context, name)
   timing = PubMaster(["processTiming"], context=runner.context, name=runner.name)
   rk = Ratekeeper(step.rate_hz)

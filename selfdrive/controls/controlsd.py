@@ -6,10 +6,8 @@ in controlsState.disengageReason; the fault latches until the driver engages aga
 """
 from __future__ import annotations
 
-import argparse
 import math
 
-from selfdrive.common.daemon import run_daemon
 from selfdrive.controls.lib.longcontrol import LongControl
 from selfdrive.messaging import new_message
 
@@ -110,11 +108,8 @@ class Controlsd:
 
 
 def main(argv: list[str] | None = None) -> int:
-  from selfdrive.car.car_helpers import add_car_args, car_params_from_args
-  p = argparse.ArgumentParser(prog="controlsd", description=__doc__)
-  add_car_args(p)
-  a = p.parse_args(argv)
-  return run_daemon(Controlsd(car_params_from_args(a)), name="controlsd")
+  from selfdrive.car.car_helpers import car_daemon_main
+  return car_daemon_main("controlsd", __doc__, Controlsd, argv)
 
 
 if __name__ == "__main__":

@@ -1,10 +1,8 @@
 """plannerd (20 Hz): carState + radarState -> longitudinalPlan. Pure step class + daemon shell."""
 from __future__ import annotations
 
-import argparse
 import math
 
-from selfdrive.common.daemon import run_daemon
 from selfdrive.controls.lib.planners import make_planner
 from selfdrive.messaging import new_message
 
@@ -46,11 +44,8 @@ class Plannerd:
 
 
 def main(argv: list[str] | None = None) -> int:
-  from selfdrive.car.car_helpers import add_car_args, car_params_from_args
-  p = argparse.ArgumentParser(prog="plannerd", description=__doc__)
-  add_car_args(p)
-  a = p.parse_args(argv)
-  return run_daemon(Plannerd(car_params_from_args(a)), name="plannerd")
+  from selfdrive.car.car_helpers import car_daemon_main
+  return car_daemon_main("plannerd", __doc__, Plannerd, argv)
 
 
 if __name__ == "__main__":

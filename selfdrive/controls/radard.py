@@ -7,10 +7,7 @@ small and decays while it is large (openpilot's rule: a hard-braking lead keeps 
 """
 from __future__ import annotations
 
-import argparse
-
 from selfdrive.car.honda.radar_interface import RadarInterface
-from selfdrive.common.daemon import run_daemon
 from selfdrive.common.realtime import DT_PLAN
 from selfdrive.common.simple_kalman import KF1D
 from selfdrive.messaging import can_capnp_to_list, new_message
@@ -91,11 +88,8 @@ class Radard:
 
 
 def main(argv: list[str] | None = None) -> int:
-  from selfdrive.car.car_helpers import add_car_args, car_params_from_args
-  p = argparse.ArgumentParser(prog="radard", description=__doc__)
-  add_car_args(p)
-  a = p.parse_args(argv)
-  return run_daemon(Radard(car_params_from_args(a)), name="radard")
+  from selfdrive.car.car_helpers import car_daemon_main
+  return car_daemon_main("radard", __doc__, Radard, argv)
 
 
 if __name__ == "__main__":

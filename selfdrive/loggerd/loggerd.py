@@ -2,10 +2,10 @@
 from __future__ import annotations
 
 import argparse
-import signal
 import time
 from pathlib import Path
 
+from selfdrive.common.daemon import StopFlag
 from selfdrive.loggerd.logwriter import FLUSH_INTERVAL_S, RouteWriter
 from selfdrive.messaging import Context, ZmqContext
 from selfdrive.messaging.services import SERVICES
@@ -20,16 +20,10 @@ def run_loggerd(root: Path, route: str | None = None, context: Context | None = 
   ctx = context or ZmqContext()
   subs = {s: ctx.subscriber(s) for s in (services or logged_services())}
   writer = RouteWriter(root, route)
-  stop = {"requested": False}
-
-  def request_stop(signum, frame):
-    stop["requested"] = True
-
-  signal.signal(signal.SIGINT, request_stop)
-  signal.signal(signal.SIGTERM, request_stop)
+  stop = StopFlag()
   print(f"loggerd: writing {root / writer.route}--<n>/rlog.zst", flush=True)
   last_flush = time.monotonic()
-  while not stop["requested"]:
+  while not stop.requested:
     ctx.wait(list(subs.values()), 50)
     now_ns = ctx.now_ns()
     for sub in subs.values():

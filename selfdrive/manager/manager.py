@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 from panda_shim.panda import DEFAULT_CHANNELS, udp_multicast_channels
+from selfdrive.common.daemon import StopFlag
 from selfdrive.loggerd.logwriter import new_route_name
 from selfdrive.manager.process_config import PROCESSES, SAFE_STATE_KILL, ProcessSpec
 from selfdrive.messaging import PubMaster, new_message
@@ -132,20 +133,14 @@ def main(argv: list[str] | None = None) -> int:
 
   specs = [s for s in PROCESSES if a.mode == "sim" or not s.sim_only]
   mgr = Manager(specs, argv_for)
-  stop = {"requested": False}
-
-  def request_stop(signum, frame):
-    stop["requested"] = True
-
-  signal.signal(signal.SIGINT, request_stop)
-  signal.signal(signal.SIGTERM, request_stop)
+  stop = StopFlag()
   print(f"manager: {a.mode} mode, CAN over {interface} ({', '.join(channels)}), logs in {a.log_root / route}--<n>",
         flush=True)
   t0 = time.monotonic()
   mgr.start()
   last_state = 0.0
   try:
-    while not stop["requested"] and (a.duration is None or time.monotonic() - t0 < a.duration):
+    while not stop.requested and (a.duration is None or time.monotonic() - t0 < a.duration):
       mgr.check()
       if time.monotonic() - last_state >= 1.0:
         last_state = time.monotonic()

@@ -76,7 +76,9 @@ def test_killing_a_daemon_stops_longitudinal_output(py_env, tmp_path, victim, re
   reaction = _reaction(after, t_kill)
   print(f"kill {victim}: last ACC_CONTROL {reaction * 1000:.0f} ms after the kill")
   assert reaction <= 0.1
-  states = [m[0] for t, m in st.history["pandaStates"] if t > t_kill + 0.3]
+  # before the stock radar's UDS session times out (2 s without tester-present): after that it talks
+  # again and the safety model rightly reports relay_malfunction
+  states = [m[0] for t, m in st.history["pandaStates"] if t_kill + 0.3 < t < t_kill + 1.5]
   seen = {s.noOutputReason for s in states}
   assert states and all("heartbeat_lost" in r and any(x in r for x in reasons) for r in seen), seen
   assert f"{victim} exited with code -9" in out and "safe state" in out

@@ -8,11 +8,11 @@ counters on the car's ENGINE_DATA after a given time.
 from __future__ import annotations
 
 import argparse
-import signal
 import time
 
 from panda_shim.panda import CanPort
 from panda_shim.pandad import parse_channels
+from selfdrive.common.daemon import StopFlag
 from selfdrive.common.realtime import DT_CTRL, Ratekeeper
 from selfdrive.messaging import PubMaster, new_message
 from tools.sim.lockstep import VehicleConfig
@@ -67,15 +67,13 @@ def main(argv: list[str] | None = None) -> int:
                        presses=[ButtonPress(a.engage_at)])
   ports = {bus: CanPort(a.interface, ch) for bus, ch in parse_channels(a.channel).items()}
   pm = PubMaster(["simState"])
-  stop = {"requested": False}
-  signal.signal(signal.SIGTERM, lambda *_: stop.update(requested=True))
-  signal.signal(signal.SIGINT, lambda *_: stop.update(requested=True))
+  stop = StopFlag()
   rk = Ratekeeper(1.0 / DT_CTRL)
   t0 = time.monotonic()
   k = 0
   next_press = a.engage_at + REPRESS_S
   try:
-    while not stop["requested"]:
+    while not stop.requested:
       t = k * DT_CTRL
       if a.duration is not None and t >= a.duration:
         break
