@@ -21,6 +21,7 @@ CONTROLS_TIMEOUT_S = 0.05
 PLAN_TIMEOUT_S = 0.08       # 1.6 plan periods: a dead plannerd stops output within 100 ms
 ACC_CONTROL = 0x1DF
 POWERTRAIN_BUS = 1
+CAN_SILENT_S = 0.05         # no powertrain frame for this long: `can` goes invalid (the car is silent)
 SILENCE_STEPS = 10          # the radar must be quiet this many steps (100 ms) before the car's mode is armed
 SILENCE_RETRY_STEPS = 10    # re-send the UDS silencing every 100 ms while the radar still talks
 PANDA_STATES_PERIOD = 10    # steps -> 10 Hz
@@ -40,6 +41,7 @@ class Pandad:
     self.armed = False
     self.no_output_reason = "starting"
     self.last_can_t: float | None = None
+    self.last_car_frame_t: float | None = None
     self.can_to_can_ms: deque[float] = deque(maxlen=2000)
     self.forwarded = 0
     # Silence the Bosch radar in the diagnostics-only mode first: the car's own mode latches a relay
@@ -92,7 +94,12 @@ class Pandad:
       self.panda.send_heartbeat()
     frames = self.panda.can_recv()
     self._silence_radar(frames)
-    out = [("can", can_list_to_can_capnp(frames))]
+    if any(bus == POWERTRAIN_BUS for _, _, bus in frames):
+      self.last_car_frame_t = t
+    can_msg = can_list_to_can_capnp(frames)
+    # pandad is the first to know the car went quiet: say so at once, before the parser's timeouts
+    can_msg.valid = self.last_car_frame_t is not None and t - self.last_car_frame_t <= CAN_SILENT_S
+    out = [("can", can_msg)]
     self.last_can_t = now
 
     h = self.panda.health()

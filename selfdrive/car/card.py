@@ -36,6 +36,9 @@ class Card:
     if sm.updated["can"]:
       self.cp.update([(m.event.logMonoTime, can_capnp_to_list(m)) for m in sm.msgs["can"]])
       msg = self.CS.update(self.cp)
+      if not sm.valid["can"]:   # pandad saw the car's bus go silent
+        msg.carState.canValid = False
+        msg.valid = False
       self.last_car_state = msg.carState
       out.append(("carState", msg))
     if sm.updated["carControl"] and self.last_car_state is not None:

@@ -94,7 +94,7 @@ def test_silenced_car_can_disengages(py_env, tmp_path):
   reaction = dis[0] - t_silence
   reasons = {c.disengageReason for t, c in st.history["controlsState"] if t > t_silence + 0.5}
   print(f"silenced CAN: disengaged {reaction * 1000:.0f} ms after the last car frame ({reasons})")
-  assert reaction <= 0.15 and "can_invalid" in reasons
+  assert reaction <= 0.1 and "can_invalid" in reasons
 
 
 @pytest.mark.parametrize("fault", ["--bad-checksum-after", "--counter-skip-after"])

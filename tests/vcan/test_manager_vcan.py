@@ -1,0 +1,49 @@
+"""The whole real-time stack on SocketCAN: manager --sim finds vcan0..2 and runs every daemon over it.
+
+In the QEMU VM Python is ~15x slower on one vCPU, so the stack cannot keep real time there: this
+test proves the socketcan path end to end (car frames -> pandad -> card, the safety mode armed,
+the stack's own frames on the bus) and leaves following a lead to the udp_multicast end-to-end test.
+"""
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from panda_shim.panda import CanPort
+from selfdrive.messaging import SubMaster
+from tests.conftest import PYTHON
+
+pytestmark = pytest.mark.vcan
+if not all(Path(f"/sys/class/net/vcan{i}").exists() for i in range(3)):
+  pytest.skip("no vcan0..vcan2 on this kernel; tests/run_all.py runs these inside the QEMU VM harness",
+              allow_module_level=True)
+
+TIMEOUT_S = 240.0
+
+
+def test_manager_sim_runs_the_stack_over_vcan(py_env, tmp_path):
+  sm = SubMaster(["pandaStates", "carState"])
+  bus = CanPort("socketcan", "vcan1")
+  proc = subprocess.Popen([PYTHON, "-m", "selfdrive.cli", "manager", "--sim", "--log-root", str(tmp_path),
+                           "--duration", str(TIMEOUT_S + 10)], env=py_env, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True)
+  seen_ids, armed, v_ego = set(), False, 0.0
+  try:
+    deadline = time.monotonic() + TIMEOUT_S
+    while time.monotonic() < deadline and not (armed and v_ego > 20.0 and 0x1EF in seen_ids):
+      sm.update(100)
+      if sm.updated["pandaStates"] and len(sm["pandaStates"]):
+        armed |= sm["pandaStates"][0].safetyModel == "HONDA_BOSCH_LONG"
+      if sm.updated["carState"]:
+        v_ego = sm["carState"].vEgo
+      while (m := bus.recv(0)) is not None:
+        seen_ids.add(m.arbitration_id)
+  finally:
+    proc.terminate()
+    out, _ = proc.communicate(timeout=120)
+    bus.shutdown()
+  assert "CAN over socketcan (0=vcan0, 1=vcan1, 2=vcan2)" in out
+  assert armed, "pandad never armed the Honda safety mode over vcan"
+  assert v_ego > 20.0, "the car's frames did not reach card over vcan"
+  assert {0x158, 0x17C} <= seen_ids and 0x1EF in seen_ids   # the car's and the stack's frames on vcan1
