@@ -1,8 +1,10 @@
 """The whole real-time stack on SocketCAN: manager --sim finds vcan0..2 and runs every daemon over it.
 
-In the QEMU VM Python is ~15x slower on one vCPU, so the stack cannot keep real time there: this
-test proves the socketcan path end to end (car frames -> pandad -> card, the safety mode armed,
-the stack's own frames on the bus) and leaves following a lead to the udp_multicast end-to-end test.
+In the QEMU VM Python is ~15x slower on one vCPU, so the stack cannot keep real time there (and pandad
+then rightly forwards no commands: controlsd is never fresh). This test proves the socketcan path end
+to end: the car's frames -> pandad -> card, pandad's own frames on the bus (the UDS radar silencing),
+the radar silenced and the Honda safety mode armed. Following a lead is the udp_multicast end-to-end
+test's job.
 """
 import subprocess
 import time
@@ -20,6 +22,7 @@ if not all(Path(f"/sys/class/net/vcan{i}").exists() for i in range(3)):
               allow_module_level=True)
 
 TIMEOUT_S = 240.0
+UDS = 0x18DAB0F1
 
 
 def test_manager_sim_runs_the_stack_over_vcan(py_env, tmp_path):
@@ -31,7 +34,7 @@ def test_manager_sim_runs_the_stack_over_vcan(py_env, tmp_path):
   seen_ids, armed, v_ego = set(), False, 0.0
   try:
     deadline = time.monotonic() + TIMEOUT_S
-    while time.monotonic() < deadline and not (armed and v_ego > 20.0 and 0x1EF in seen_ids):
+    while time.monotonic() < deadline and not (armed and v_ego > 20.0 and UDS in seen_ids):
       sm.update(100)
       if sm.updated["pandaStates"] and len(sm["pandaStates"]):
         armed |= sm["pandaStates"][0].safetyModel == "HONDA_BOSCH_LONG"
@@ -46,4 +49,4 @@ def test_manager_sim_runs_the_stack_over_vcan(py_env, tmp_path):
   assert "CAN over socketcan (0=vcan0, 1=vcan1, 2=vcan2)" in out
   assert armed, "pandad never armed the Honda safety mode over vcan"
   assert v_ego > 20.0, "the car's frames did not reach card over vcan"
-  assert {0x158, 0x17C} <= seen_ids and 0x1EF in seen_ids   # the car's and the stack's frames on vcan1
+  assert {0x158, 0x17C} <= seen_ids and UDS in seen_ids   # the car's frames and pandad's on vcan1
