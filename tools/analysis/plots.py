@@ -19,56 +19,52 @@ def _save(fig, path: Path) -> Path:
   return path
 
 
-def speed_plot(result, path: Path) -> Path:
+def _overlay(result, path: Path, key: str, ylabel: str, title: str, with_lead: bool) -> Path:
+  """One line per follower (and the lead) on one axis."""
   fig, ax = plt.subplots(figsize=(9, 4))
-  ax.plot(result.t, result.lead_v, "k", lw=2, label="lead")
+  if with_lead:
+    ax.plot(result.t, result.lead_v, "k", lw=2, label="lead")
   for i, f in enumerate(result.followers, start=1):
-    ax.plot(result.t, f["v"], lw=1.2, label=f"follower {i}")
-  ax.set(xlabel="time (s)", ylabel="speed (m/s)", title="Speed")
+    ax.plot(result.t, f[key], lw=1.2, label=f"follower {i}")
+  ax.set(xlabel="time (s)", ylabel=ylabel, title=title)
   ax.grid(alpha=0.3)
   ax.legend(ncol=3, fontsize=8)
   return _save(fig, path)
+
+
+def _per_follower(result, path: Path, series: list[tuple[str, str, dict]], unit: str, title: str) -> Path:
+  """One axis per follower, each with the same series (trace key, label, line style)."""
+  n = len(result.followers)
+  fig, axes = plt.subplots(n, 1, figsize=(9, 2.2 * n), sharex=True, squeeze=False)
+  for ax, (i, f) in zip(axes[:, 0], enumerate(result.followers, start=1)):
+    for key, label, style in series:
+      ax.plot(result.t, f[key], label=label, **style)
+    ax.set_ylabel(f"#{i} ({unit})")
+    ax.grid(alpha=0.3)
+  axes[0, 0].set_title(title)
+  axes[0, 0].legend(ncol=len(series), fontsize=8)
+  axes[-1, 0].set_xlabel("time (s)")
+  return _save(fig, path)
+
+
+def speed_plot(result, path: Path) -> Path:
+  return _overlay(result, path, "v", "speed (m/s)", "Speed", with_lead=True)
 
 
 def spacing_plot(result, path: Path) -> Path:
-  fig, ax = plt.subplots(figsize=(9, 4))
-  for i, f in enumerate(result.followers, start=1):
-    ax.plot(result.t, f["gap"], lw=1.2, label=f"follower {i}")
-  ax.set(xlabel="time (s)", ylabel="spacing to leader (m)", title="Spacing (bumper to bumper)")
-  ax.grid(alpha=0.3)
-  ax.legend(ncol=3, fontsize=8)
-  return _save(fig, path)
+  return _overlay(result, path, "gap", "spacing to leader (m)", "Spacing (bumper to bumper)", with_lead=False)
 
 
 def control_plot(result, path: Path) -> Path:
-  n = len(result.followers)
-  fig, axes = plt.subplots(n, 1, figsize=(9, 2.2 * n), sharex=True, squeeze=False)
-  for ax, (i, f) in zip(axes[:, 0], enumerate(result.followers, start=1)):
-    ax.plot(result.t, f["control"], "k", lw=1.2, label="control")
-    ax.plot(result.t, f["p"], lw=0.9, label="P")
-    ax.plot(result.t, f["i"], lw=0.9, label="I")
-    ax.plot(result.t, f["f"], lw=0.9, label="F")
-    ax.set_ylabel(f"#{i} (m/s²)")
-    ax.grid(alpha=0.3)
-  axes[0, 0].set_title("Control and its P / I / F terms")
-  axes[0, 0].legend(ncol=4, fontsize=8)
-  axes[-1, 0].set_xlabel("time (s)")
-  return _save(fig, path)
+  series = [("control", "control", {"color": "k", "lw": 1.2}), ("p", "P", {"lw": 0.9}), ("i", "I", {"lw": 0.9}),
+            ("f", "F", {"lw": 0.9})]
+  return _per_follower(result, path, series, "m/s²", "Control and its P / I / F terms")
 
 
 def tracking_plot(result, path: Path) -> Path:
-  n = len(result.followers)
-  fig, axes = plt.subplots(n, 1, figsize=(9, 2.2 * n), sharex=True, squeeze=False)
-  for ax, (i, f) in zip(axes[:, 0], enumerate(result.followers, start=1)):
-    ax.plot(result.t, f["v"], "k", lw=1.2, label="v_ego")
-    ax.plot(result.t, f["v_pid"], lw=0.9, label="v_pid")
-    ax.plot(result.t, f["v_target"], lw=0.9, ls="--", label="v_target")
-    ax.set_ylabel(f"#{i} (m/s)")
-    ax.grid(alpha=0.3)
-  axes[0, 0].set_title("Speed tracking: v_ego vs v_pid vs v_target")
-  axes[0, 0].legend(ncol=3, fontsize=8)
-  axes[-1, 0].set_xlabel("time (s)")
-  return _save(fig, path)
+  series = [("v", "v_ego", {"color": "k", "lw": 1.2}), ("v_pid", "v_pid", {"lw": 0.9}),
+            ("v_target", "v_target", {"lw": 0.9, "ls": "--"})]
+  return _per_follower(result, path, series, "m/s", "Speed tracking: v_ego vs v_pid vs v_target")
 
 
 def time_space_plot(result, path: Path) -> Path:
