@@ -36,12 +36,19 @@ def _run(cmd: list[str], **kw) -> str:
 
 
 def kernel_package() -> str:
-  out = _run(["apt-cache", "depends", "linux-image-amd64"])
-  for line in out.splitlines():
-    line = line.strip()
-    if line.startswith("Depends: linux-image-"):
-      return line.split()[-1]
-  raise RuntimeError("apt-cache: linux-image-amd64 has no linux-image-* dependency (run apt-get update)")
+  """The kernel package linux-image-amd64 depends on (apt's lists are refreshed once if needed)."""
+  for attempt in range(2):
+    try:
+      out = _run(["apt-cache", "depends", "linux-image-amd64"])
+    except subprocess.CalledProcessError:
+      out = ""
+    for line in out.splitlines():
+      line = line.strip()
+      if line.startswith("Depends: linux-image-"):
+        return line.split()[-1]
+    if attempt == 0:
+      subprocess.run(["apt-get", "update", "-qq"], check=False, capture_output=True)
+  raise RuntimeError("apt-cache: linux-image-amd64 has no linux-image-* dependency, even after apt-get update")
 
 
 def _module_index(root: Path) -> dict[str, Path]:
