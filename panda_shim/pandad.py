@@ -75,10 +75,10 @@ class Pandad:
   def _silence_radar(self, frames) -> None:
     if self.armed or not self.CP.openpilotLongitudinalControl:
       return
-    car_talking = any(bus == POWERTRAIN_BUS for _, _, bus in frames)
-    if any(addr == ACC_CONTROL and bus < 128 for addr, _, bus in frames) or not car_talking:
-      self.quiet_steps = 0   # the radar still talks, or the car is not on the bus yet: not armed
-    else:
+    if any(addr == ACC_CONTROL and bus < 128 for addr, _, bus in frames):
+      self.quiet_steps = 0   # the radar still talks
+    elif self.last_car_frame_t is not None:
+      # the car is on the bus (a 10 ms window may be empty under load: that is not the radar)
       self.quiet_steps += 1
     if self.quiet_steps >= SILENCE_STEPS:
       self.panda.set_safety_mode(SafetyMode.HONDA_BOSCH_LONG)
@@ -93,9 +93,9 @@ class Pandad:
     if not host_problem:
       self.panda.send_heartbeat()
     frames = self.panda.can_recv()
-    self._silence_radar(frames)
     if any(bus == POWERTRAIN_BUS for _, _, bus in frames):
       self.last_car_frame_t = t
+    self._silence_radar(frames)
     can_msg = can_list_to_can_capnp(frames)
     # pandad is the first to know the car went quiet: say so at once, before the parser's timeouts
     can_msg.valid = self.last_car_frame_t is not None and t - self.last_car_frame_t <= CAN_SILENT_S
