@@ -147,6 +147,7 @@ def run_pandad(step: Pandad) -> int:
   """Real time: `can` every 10 ms; a sendcan is forwarded the moment it arrives (low CAN-in ->
   CAN-out latency), not at the next tick."""
   from selfdrive.common.daemon import StopFlag
+  from selfdrive.common.realtime import Ratekeeper, timing_message
   from selfdrive.messaging import PubMaster, SubMaster
   stop = StopFlag()
   sm = SubMaster(list(step.subscribes), poll=["sendcan"])
@@ -154,7 +155,7 @@ def run_pandad(step: Pandad) -> int:
   timing = PubMaster(["processTiming"], name="pandad")
   period = 1.0 / step.rate_hz
   next_tick = time.monotonic()
-  last_tick, periods, last_report = None, deque(maxlen=1000), 0.0
+  rk, last_report = Ratekeeper(step.rate_hz), 0.0
   while not stop.requested:
     sm.update(int(max(0.0, next_tick - time.monotonic()) * 1000))
     now = time.monotonic()
@@ -162,20 +163,13 @@ def run_pandad(step: Pandad) -> int:
     if now < next_tick:
       continue
     next_tick = max(next_tick + period, now - period)
-    if last_tick is not None:
-      periods.append(now - last_tick)
-    last_tick = now
+    rk.mark(now)
     sm.msgs["sendcan"] = []
     for service, msg in step.rx_step(sm, now, time.monotonic()):
       pm.send(service, msg)
-    if now - last_report >= 1.0 and periods:
+    if now - last_report >= 1.0 and rk.periods:
       last_report = now
-      jit = sorted(abs(p - period) * 1000.0 for p in periods)
-      msg = new_message("processTiming")
-      pt = msg.processTiming
-      pt.name, pt.periodMs = "pandad", sum(periods) / len(periods) * 1000.0
-      pt.jitterMs, pt.jitterP50Ms = jit[int(0.99 * (len(jit) - 1))], jit[len(jit) // 2]
-      timing.send("processTiming", msg)
+      timing.send("processTiming", timing_message("pandad", rk))
   return 0
 
 

@@ -44,6 +44,7 @@ class HondaBoschLong(SafetyModel):
     self.gas_pressed = False
     self.brake_pressed = False
     self.brake_pressed_prev = False
+    self._module_brake = False     # BRAKE_MODULE's bit, combined with POWERTRAIN_DATA's
     self.vehicle_moving = False
 
   # --- RX ---------------------------------------------------------------------------
@@ -56,17 +57,15 @@ class HondaBoschLong(SafetyModel):
     if spec.checksum is not None and spec.checksum.raw(data) != honda_checksum(address, data):
       return False
     check = self._checks.get(address)
-    if spec.counter is not None:
+    if spec.counter is not None and check is not None:
       value = spec.counter.raw(data)
-      state = check if check is not None else None
-      if state is not None:
-        if state.counter is not None and value != (state.counter + 1) & spec.counter.mask:
-          state.wrong_counters = min(state.wrong_counters + 1, MAX_WRONG_COUNTERS)
-        elif state.wrong_counters > 0:
-          state.wrong_counters -= 1
-        state.counter = value
-        if state.wrong_counters >= MAX_WRONG_COUNTERS:
-          return False
+      if check.counter is not None and value != (check.counter + 1) & spec.counter.mask:
+        check.wrong_counters = min(check.wrong_counters + 1, MAX_WRONG_COUNTERS)
+      elif check.wrong_counters > 0:
+        check.wrong_counters -= 1
+      check.counter = value
+      if check.wrong_counters >= MAX_WRONG_COUNTERS:
+        return False
     if check is not None:
       check.last_us = t_us
       check.lagging = False
@@ -103,8 +102,6 @@ class HondaBoschLong(SafetyModel):
         self.controls_allowed = self._engage_allowed()
       self.buttons_prev = button
     return True
-
-  _module_brake = False
 
   def _engage_allowed(self) -> bool:
     healthy = not any(c.lagging or c.wrong_counters >= MAX_WRONG_COUNTERS for c in self.rx_checks)

@@ -16,8 +16,8 @@ import sys
 from collections.abc import Sequence
 from typing import Protocol
 
-from selfdrive.common.realtime import Ratekeeper
-from selfdrive.messaging import Context, PubMaster, SubMaster, new_message
+from selfdrive.common.realtime import Ratekeeper, timing_message
+from selfdrive.messaging import Context, PubMaster, SubMaster
 
 
 class Step(Protocol):
@@ -80,21 +80,10 @@ def run_daemon(step: Step, context: Context | None = None, name: str | None = No
       runner.run_once(clock() / 1e9)
       rk.keep_time()
     elif primary in runner.run_once(clock() / 1e9, timeout_ms=100):
-      # Event-driven: the period is the time between publications of the primary output.
-      t = clock() / 1e9
-      if rk._last_start is not None:
-        rk.periods.append(t - rk._last_start)
-      rk._last_start = t
+      rk.mark()   # event-driven: the period is the time between publications of the primary output
     t = clock() / 1e9
-    if timing is not None and t - last_report >= 1.0:
+    if t - last_report >= 1.0:
       last_report = t
-      jit = sorted(rk.jitter_ms())
-      msg = new_message("processTiming")
-      msg.processTiming.name = runner.name
-      msg.processTiming.periodMs = rk.period_ms
-      msg.processTiming.lagMs = rk.lag * 1000.0
-      msg.processTiming.jitterMs = jit[int(0.99 * (len(jit) - 1))] if jit else 0.0
-      msg.processTiming.jitterP50Ms = jit[int(0.50 * (len(jit) - 1))] if jit else 0.0
-      timing.send("processTiming", msg)
+      timing.send("processTiming", timing_message(runner.name, rk))
   sys.stdout.flush()
   return 0

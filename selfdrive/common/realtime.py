@@ -41,9 +41,28 @@ class Ratekeeper:
       print(f"lagging by {-self.remaining * 1000:.2f} ms")
     return lagged
 
+  def mark(self, now: float | None = None) -> None:
+    """For event-driven loops: record one iteration starting now (a period, no sleeping)."""
+    now = self.clock() if now is None else now
+    if self._last_start is not None:
+      self.periods.append(now - self._last_start)
+    self._last_start = now
+
   def jitter_ms(self) -> list[float]:
     return [abs(p - self.interval) * 1000.0 for p in self.periods]
 
   @property
   def period_ms(self) -> float:
     return (sum(self.periods) / len(self.periods) * 1000.0) if self.periods else self.interval * 1000.0
+
+
+def timing_message(name: str, rk: Ratekeeper):
+  """A processTiming Event: mean period, lag, jitter p50/p99 of `rk`'s recent iterations."""
+  from selfdrive.messaging import new_message
+  jit = sorted(rk.jitter_ms())
+  msg = new_message("processTiming")
+  pt = msg.processTiming
+  pt.name, pt.periodMs, pt.lagMs = name, rk.period_ms, rk.lag * 1000.0
+  if jit:
+    pt.jitterMs, pt.jitterP50Ms = jit[int(0.99 * (len(jit) - 1))], jit[int(0.50 * (len(jit) - 1))]
+  return msg

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from opendbc.can.checksums import honda_checksum
 from panda_shim.panda import CanPort
 from panda_shim.pandad import parse_channels
 from selfdrive.common.daemon import StopFlag
@@ -31,15 +32,10 @@ def _inject(frames, t: float, a) -> list:
     if addr == ENGINE_DATA and a.bad_checksum_after is not None and t >= a.bad_checksum_after:
       dat = dat[:-1] + bytes([dat[-1] ^ 0x01])
     if addr == ENGINE_DATA and a.counter_skip_after is not None and t >= a.counter_skip_after:
-      dat = dat[:-1] + bytes([dat[-1] ^ 0x10])   # flips a counter bit, checksum no longer matches either
-      dat = dat[:-1] + bytes([(dat[-1] & 0xF0) | _honda_checksum_nibble(addr, dat)])
+      dat = dat[:-1] + bytes([dat[-1] ^ 0x10])   # flip a counter bit, then re-sign: only the counter is wrong
+      dat = dat[:-1] + bytes([(dat[-1] & 0xF0) | honda_checksum(addr, dat)])
     out.append((addr, dat, bus))
   return out
-
-
-def _honda_checksum_nibble(addr: int, dat: bytes) -> int:
-  from opendbc.can.checksums import honda_checksum
-  return honda_checksum(addr, dat)
 
 
 def main(argv: list[str] | None = None) -> int:
