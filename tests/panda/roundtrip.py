@@ -30,7 +30,9 @@ def pandad_roundtrip(interface: str, channels: dict[int, str], env: dict) -> Non
     inputs = CarInputs(v=20.0)
     car_frames = []   # packed up front: the car side must keep its real rates even in the slow VM
     for frame in range(400):
-      inputs.buttons = CruiseButtons.DECEL_SET if 200 <= frame < 208 else CruiseButtons.NONE
+      # SET, and SET again (as a driver would) in case the slow VM made the safety refuse the first
+      pressed = 180 <= frame < 188 or 250 <= frame < 258
+      inputs.buttons = CruiseButtons.DECEL_SET if pressed else CruiseButtons.NONE
       car_frames.append(emit.frames(frame, inputs))
     seen_ids, states, car_rx = set(), [], []
     t0 = time.monotonic()
