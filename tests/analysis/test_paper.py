@@ -103,7 +103,7 @@ def test_summary_of_a_run_with_an_unsettled_follower():
   (["--followers", "0"], "argument --followers: 0 is out of range"),
   (["--jobs", "0"], "argument --jobs: 0 is out of range"),
   (["--jobs", "nan"], "argument --jobs: 'nan' is not an integer"),
-  (["--engine", "batch"], "argument --engine: invalid choice: 'batch'"),
+  (["--engine", "sumo"], "argument --engine: invalid choice: 'sumo'"),
   (["--scenario-param", "v_low=-3"], "scenario oscillation: v_low=-3 is out of range"),
 ])
 def test_bad_input_is_one_line(tmp_path, capsys, args, match):

@@ -12,6 +12,12 @@ Mixed platoons: --vehicles FILE.json, a list with one object per follower, e.g.
 the command-line values).
 
 Bad input (an option out of range, a broken file) is one line on stderr and exit status 2.
+
+Engines (--engine): lockstep (default) runs every daemon's step class over the Civic's real CAN frames and
+writes one rlog route per follower; batch runs the same platoon through the batch engine (tools/sim/batch:
+the same numeric code on arrays, the CAN path's effects reproduced, equal to lockstep within 1e-6 m/s for
+linear and IDM, 1e-3 m/s for the MPC) and writes NO rlogs. Both write metrics.json, config.json, the
+figures, the report and traces.parquet (one row per vehicle and 10 ms step; --no-traces skips it).
 """
 from __future__ import annotations
 
@@ -20,7 +26,7 @@ import json
 import math
 import sys
 import time
-from dataclasses import asdict, fields
+from dataclasses import asdict, fields, replace
 from pathlib import Path
 
 from selfdrive.car.car_helpers import parse_overrides
@@ -32,7 +38,8 @@ from tools.sim.simulated_civic import ActuatorModel, RadarModel
 from tools.sim.switches import SWITCHES
 
 PLANNERS = ("linear", "mpc", "idm")
-ENGINES = {"lockstep": 100}            # engine -> the most followers it runs (the batch engine comes later)
+ENGINES = {"lockstep": 100, "batch": 100}   # engine -> the most followers it runs
+STOP_CHECK_TICKS = 100              # until-settled runs ask the stop test every 1 s of driving
 SETTLE_TIMEOUT_S = 120.0               # until-settled runs stop at most this long after the disturbance ends
 VEHICLE_KEYS = {"planner", "preset", "params", "actuator_strength", "actuator_lag", "actuator_delay"}
 
@@ -121,7 +128,9 @@ def build_parser() -> argparse.ArgumentParser:
                       "; ".join(f"{k}: {v}" for k, v in SWITCHES.items()))
   p.add_argument("--mpc-solver", choices=["auto", "compiled", "casadi"], default="auto")
   p.add_argument("--engine", choices=list(ENGINES), default="lockstep",
-                 help="lockstep: every daemon's step class, the full CAN path, rlogs")
+                 help="lockstep: every daemon's step class, the full CAN path, rlogs; batch: the batch engine "
+                      "(same results, faster, NO rlogs)")
+  p.add_argument("--no-traces", action="store_true", help="do not write traces.parquet")
   p.add_argument("--seed", type=SEED, default=0)
   p.add_argument("--out", type=Path, default=Path("out/sim"))
   p.add_argument("--no-plots", action="store_true", help="skip the PNG figures and the HTML report")
@@ -223,18 +232,61 @@ def scenario_config(name: str, scenario) -> dict:
   return {f.name: getattr(scenario, f.name) for f in fields(scenario)}
 
 
+def run_batch(scenario, configs: list[VehicleConfig], duration: float, until_settled: bool, seed: int,
+              mpc_solver: str, progress=None):
+  """The platoon on the batch engine, as the lockstep engine would have run it: the batch engine always runs
+  the whole `duration`, so an until-settled run is cut where lockstep's stop test would have ended it
+  (asked every STOP_CHECK_TICKS on the traces so far)."""
+  from tools.sim.batch import PlatoonMember
+  from tools.sim.batch import simulate as batch_simulate
+  if any(c.switches for c in configs):
+    raise ValueError("--sim-switch: the batch engine runs no sim switches; use --engine lockstep")
+  try:
+    result = batch_simulate([PlatoonMember(scenario, configs, seed=seed)], duration, traces=True, workers=1,
+                            mpc_solver=mpc_solver, progress=progress).traces[0]
+  except ValueError as e:   # a member the batch engine refuses
+    raise ValueError(str(e).removeprefix("member 1: ")) from None
+  return cut_where_settled(result, scenario) if until_settled else result
+
+
+def cut_where_settled(result, scenario):
+  """`result` up to the tick at which UntilSettled would have stopped a lockstep run."""
+  from types import SimpleNamespace
+
+  from tools.analysis.string_stability import UntilSettled
+  stop = UntilSettled(scenario, DT_CTRL)
+  n = len(result.t)
+  for ticks in range(STOP_CHECK_TICKS, n + 1, STOP_CHECK_TICKS):
+    so_far = SimpleNamespace(stacks=[SimpleNamespace(trace={k: f[k][:ticks] for k in ("gap", "v")})
+                                     for f in result.followers])
+    if stop(so_far, ticks):
+      return replace(result, t=result.t[:ticks], lead_x=result.lead_x[:ticks], lead_v=result.lead_v[:ticks],
+                     lead_a=result.lead_a[:ticks], followers=[{k: v[:ticks] for k, v in f.items()}
+                                                              for f in result.followers],
+                     disturbance_end=float(min(result.disturbance_end, ticks * DT_CTRL)))
+  return result
+
+
 def simulate(scenario_name: str, scenario, configs: list[VehicleConfig], out: Path, duration: float,
              until_settled: bool, seed: int = 0, mpc_solver: str = "auto", engine: str = "lockstep",
-             plots: bool = True, logs: bool = True, progress=None):
-  """One platoon run into the folder `out` (metrics.json, config.json, figures, report, rlogs): the
-  work of `longpilot sim`, shared with `longpilot paper`. Returns (metrics, config, PlatoonResult)."""
+             plots: bool = True, logs: bool = True, traces: bool = False, progress=None):
+  """One platoon run into the folder `out` (metrics.json, config.json, figures, report, rlogs with the
+  lockstep engine, traces.parquet when `traces`): the work of `longpilot sim`, shared with `longpilot paper`.
+  Returns (metrics, config, PlatoonResult)."""
   from tools.analysis.outputs import write_json
   from tools.analysis.report import write_report
   from tools.analysis.string_stability import UntilSettled, platoon_metrics
   t0 = time.monotonic()
-  platoon = Platoon(scenario, configs, duration, seed=seed, log_root=out if logs else None, mpc_solver=mpc_solver)
-  result = platoon.run(progress, stop=UntilSettled(scenario, DT_CTRL) if until_settled else None)
+  if engine == "batch":
+    result = run_batch(scenario, configs, duration, until_settled, seed, mpc_solver, progress)
+  else:
+    platoon = Platoon(scenario, configs, duration, seed=seed, log_root=out if logs else None, mpc_solver=mpc_solver)
+    result = platoon.run(progress, stop=UntilSettled(scenario, DT_CTRL) if until_settled else None,
+                         stop_check_ticks=STOP_CHECK_TICKS)
   wall = time.monotonic() - t0
+  if traces:
+    from tools.sim.traces import write_traces
+    write_traces(result, out / "traces.parquet")
   metrics = platoon_metrics(result, scenario)
   driven = float(result.t[-1] + DT_CTRL)
   metrics["realtime_x"] = round(driven / wall, 2)
@@ -283,7 +335,8 @@ def main(argv: list[str] | None = None) -> int:
   try:
     with interrupt_on_sigterm(), atomic_dir(a.out, "sim") as out:
       metrics, config, _ = simulate(a.scenario, scenario, configs, out, duration, until_settled, a.seed,
-                                    a.mpc_solver, a.engine, plots=not a.no_plots, progress=ProgressBar(label))
+                                    a.mpc_solver, a.engine, plots=not a.no_plots, traces=not a.no_traces,
+                                    progress=ProgressBar(label))
   except (ValueError, OSError) as e:
     print(f"longpilot sim: {one_line(e)}", file=sys.stderr)
     return 2 if isinstance(e, ValueError) else 1
@@ -294,8 +347,9 @@ def main(argv: list[str] | None = None) -> int:
   print(text_table(metrics))
   if not a.no_plots:
     print(f"\nreport: {a.out / 'report.html'}")
-  print(f"logs:   {a.out}/vehicle<i>/  (read with `longpilot logcat`)\n"
-        f"ran {config['duration_s']:.0f} s of driving in {config['duration_s'] / metrics['realtime_x']:.1f} s "
+  if a.engine == "lockstep":
+    print(f"logs:   {a.out}/vehicle<i>/  (read with `longpilot logcat`)")
+  print(f"ran {config['duration_s']:.0f} s of driving in {config['duration_s'] / metrics['realtime_x']:.1f} s "
         f"({metrics['realtime_x']:.1f}x real time)"
         + {"settled": ", stopped once every follower had settled", "collision": ", stopped 10 s after a collision",
            None: ""}[metrics["stopped_early"]])
