@@ -1,21 +1,26 @@
-"""Our full stack behind a real leader, on the lockstep engine: an engine for the calibration, and the drive.
+"""Our full stack behind a real leader: the engines the calibration fits, and the drive.
 
-LockstepStackEngine.simulate(theta, trace) runs, for each parameter set, one follower of
-tools/sim/lockstep.py (every daemon's step class, the Civic's CAN through the DBC, the simulated
-Civic) behind a lead that drives the recorded leader's path: a RecordedLead scenario whose speed is
-d x_lead / dt of the trace (the leader's Doppler speed with the slow correction that ties it to the GNSS
-spacing, tools/realdata/models.py), so the lockstep gap and the measured spacing share one leader path.
-The follower starts at the measured spacing and speed, and engages at lockstep's ENGAGE_AT_S (1 s;
-holding its speed until then). Free parameters: S (computeGbScale) and a scale on both feedback gain tables (k_p, k_i);
-the planner's spacing policy comes from the settings given (Civic defaults, or the linear law fitted to
-the car: time headway, jam distance, constant k).
+Both engines provide simulate(theta (B, P), trace) -> (spacing (B, N) m, speed (B, N) m/s): for each parameter
+set, one follower of our stack behind a lead that drives the recorded leader's path: a RecordedLead scenario
+whose speed is d x_lead / dt of the trace (the leader's Doppler speed with the slow correction that ties it to
+the GNSS spacing, tools/realdata/models.py), so the simulated gap and the measured spacing share one leader
+path. The follower starts at the measured spacing and speed, and engages at lockstep's ENGAGE_AT_S (1 s;
+holding its speed until then). Free parameters: S (computeGbScale) and a scale on both feedback gain tables
+(k_p, k_i); the planner's spacing policy comes from the settings given (Civic defaults, or the linear law
+fitted to the car: time headway, jam distance, constant k). Samples at trace.t (10 Hz) of the 100 Hz run.
 
-It is slow (about 15x real time per follower on one core), so it is NOT batched: the calibration runs a
-coarse grid and a short refinement (tools/realdata/calibrate.py). A batch engine replaces it by
-providing the same simulate(theta (B, P), trace) -> (spacing (B, N), speed (B, N)) with batched = True:
-B stacks at once with per-row CarParams (S, k_p/k_i tables), the recorded leader path as the lead,
-the follower's initial spacing/speed and engagement time, sampled at trace.t; it must equal this
-engine row by row (the batch == lockstep test of the architecture). Then the multi-start path is used.
+BatchStackEngine (the default): tools/sim/batch, the B parameter sets as B members of one batch (one
+follower each, per-row CarParams), so the calibration screens candidates and takes its finite-difference
+Jacobian in one run each (batched = True: the multi-start path). The batch engine equals the lockstep one
+(tests/sim/test_batch.py); tests/realdata/test_stack.py holds this engine equal to LockstepStackEngine row
+by row. The stack's CAN quantisation (wheel speeds in 0.01 km/h, accel commands in DBC steps) makes its
+output piecewise constant in the parameters at tiny steps: quantized = True asks the calibration for its
+coarse finite-difference step.
+
+LockstepStackEngine: tools/sim/lockstep.py (every daemon's step class, the Civic's CAN through the DBC, the
+simulated Civic), one parameter set at a time (about 15x real time per follower on one core; batched =
+False: the calibration runs a coarse grid and a short refinement instead). Kept as the reference, and
+selectable (`--stack-engine lockstep`).
 """
 from __future__ import annotations
 
@@ -46,13 +51,14 @@ def headway_overrides(planner: str, linear_fit: dict | None) -> dict:
 
 
 @dataclass
-class LockstepStackEngine:
+class _StackEngine:
+  """What both engines share: the free parameters and the CarParams they set."""
   planner: str = "linear"
   preset: str = "default"
   base_overrides: dict = field(default_factory=dict)
   mpc_solver: str = "auto"
   name: str = "stack"
-  batched: bool = False
+  quantized: bool = True
   params: tuple[Param, ...] = (
     Param("gb_scale", 1.5, 8.0, 3.0, log=True),     # S: gb = control / S
     Param("gain_scale", 0.25, 4.0, 1.0, log=True),  # x k_p and k_i tables
@@ -76,13 +82,30 @@ class LockstepStackEngine:
             "longitudinalTuning.kpV": [g * v for v in self._kp], "longitudinalTuning.kiV": [g * v for v in self._ki],
             "plannerParams.cruiseSpeed": float(np.max(trace.v_lead) + CRUISE_MARGIN_MPS)}
 
+  def vehicle_config(self, theta: np.ndarray, trace: LeaderTrace):
+    from tools.sim.lockstep import VehicleConfig  # the whole stack: loaded only when it runs
+    return VehicleConfig(self.planner, self.preset, self.overrides(theta, trace))
+
+
+def recorded_lead(trace: LeaderTrace):
+  """The lead of a stack run: the trace's leader path (x_lead, hence its speed) as a RecordedLead scenario."""
+  from tools.sim.scenarios import RecordedLead
+  return RecordedLead(trace.t, np.maximum(np.gradient(trace.x_lead, trace.dt), 0.0), "recorded leader")
+
+
+def sample_index(trace: LeaderTrace) -> np.ndarray:
+  """The 100 Hz tick of each of trace.t."""
+  return np.minimum(np.round(trace.t / DT_CTRL).astype(int), int(round(trace.duration_s / DT_CTRL)) - 1)
+
+
+@dataclass
+class LockstepStackEngine(_StackEngine):
+  batched: bool = False
+
   def run(self, theta: np.ndarray, trace: LeaderTrace) -> dict[str, np.ndarray]:
     """One lockstep follower behind the trace's leader; its full trace (100 Hz) plus "t"."""
-    from tools.sim.lockstep import Platoon, VehicleConfig  # the whole stack: loaded only when it runs
-    from tools.sim.scenarios import RecordedLead
-    v_path = np.maximum(np.gradient(trace.x_lead, trace.dt), 0.0)
-    cfg = VehicleConfig(self.planner, self.preset, self.overrides(theta, trace))
-    platoon = Platoon(RecordedLead(trace.t, v_path, "recorded leader"), [cfg], trace.duration_s,
+    from tools.sim.lockstep import Platoon
+    platoon = Platoon(recorded_lead(trace), [self.vehicle_config(theta, trace)], trace.duration_s,
                       mpc_solver=self.mpc_solver)
     car = platoon.stacks[0].car.state
     car.x = platoon.lead.x - platoon.lead.length - float(trace.x_lead[0])
@@ -93,11 +116,37 @@ class LockstepStackEngine:
   def simulate(self, theta: np.ndarray, trace: LeaderTrace) -> tuple[np.ndarray, np.ndarray]:
     theta = np.atleast_2d(np.asarray(theta, float))
     s_out, v_out = np.empty((theta.shape[0], len(trace.t))), np.empty((theta.shape[0], len(trace.t)))
-    idx = np.minimum(np.round(trace.t / DT_CTRL).astype(int), int(round(trace.duration_s / DT_CTRL)) - 1)
+    idx = sample_index(trace)
     for b, th in enumerate(theta):
       f = self.run(th, trace)
       s_out[b], v_out[b] = f["gap"][idx], f["v"][idx]
     return s_out, v_out
+
+
+@dataclass
+class BatchStackEngine(_StackEngine):
+  """The B parameter sets as B members of one tools/sim/batch run (see the module docstring). workers: processes
+  (1: this one; the rows are split evenly over them, worth it for the MPC's row-by-row solves)."""
+  batched: bool = True
+  workers: int = 1
+
+  def simulate(self, theta: np.ndarray, trace: LeaderTrace) -> tuple[np.ndarray, np.ndarray]:
+    from tools.sim.batch import PlatoonMember, simulate
+    theta = np.atleast_2d(np.asarray(theta, float))
+    lead = recorded_lead(trace)   # one object: the batch computes one lead profile for all members
+    gap0, v0 = float(trace.x_lead[0]), float(trace.speed[0])
+    members = [PlatoonMember(lead, [self.vehicle_config(th, trace)], initial_gaps_m=[gap0], initial_speeds_mps=[v0])
+               for th in theta]
+    workers = max(1, min(self.workers, len(members)))
+    res = simulate(members, trace.duration_s, traces=True, workers=workers,
+                   chunk_vehicles=-(-len(members) // workers), mpc_solver=self.mpc_solver)
+    idx = sample_index(trace)
+    s_out = np.stack([r.followers[0]["gap"][idx] for r in res.traces])
+    v_out = np.stack([r.followers[0]["v"][idx] for r in res.traces])
+    return s_out, v_out
+
+
+STACK_ENGINES = {"batch": BatchStackEngine, "lockstep": LockstepStackEngine}
 
 
 def window_trace(trace: LeaderTrace, center_s: float, width_s: float) -> LeaderTrace:
