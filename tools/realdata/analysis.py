@@ -36,10 +36,10 @@ from tools.realdata.oscillations import (
   turning_points,
 )
 from tools.realdata.quality import CleanPlatoon, QualityOptions, clean, smooth
-from tools.realdata.stack import STACK_PLANNERS, LockstepStackEngine, headway_overrides, window_trace
+from tools.realdata.stack import STACK_ENGINES, STACK_PLANNERS, headway_overrides, window_trace
 
 MODELS = ("linear", "idm")
-WINDOW_MARGIN_S = 5.0   # s either side: a lockstep window always holds the follower's largest oscillation
+WINDOW_MARGIN_S = 5.0   # s either side: a stack window always holds the follower's largest oscillation
 
 
 @dataclass
@@ -48,10 +48,11 @@ class AnalysisOptions:
   oscillation: OscillationOptions = field(default_factory=OscillationOptions)
   fit: FitOptions = field(default_factory=FitOptions)
   models: tuple[str, ...] = MODELS
-  stack: bool = False                  # calibrate our stack (lockstep engine; slow)
+  stack: bool = False                  # calibrate our stack (S and gain scale free)
+  stack_engine: str = "batch"          # which engine runs our stack (calibration and drive): batch or lockstep
   stack_planners: tuple[str, ...] = ("linear",)
   drive: bool = True                   # drive our stack behind each real leader (default and fitted settings)
-  stack_window_s: float = 120.0        # s the lockstep runs cover, around the largest oscillation (at least it)
+  stack_window_s: float = 120.0        # s the stack runs cover, around the largest oscillation (at least it)
   followers: tuple[int, ...] | None = None   # vehicle numbers (2..M) to analyse; None = all
   time_window: tuple[float, float] | None = None   # s, file time range to analyse
   cars: list[str] | None = None
@@ -66,6 +67,8 @@ class AnalysisOptions:
     bad = [p for p in self.stack_planners if p not in STACK_PLANNERS]
     if bad:
       raise ValueError(f"unknown stack planner {bad[0]!r}; choose from {', '.join(STACK_PLANNERS)}")
+    if self.stack_engine not in STACK_ENGINES:
+      raise ValueError(f"unknown stack engine {self.stack_engine!r}; choose from {', '.join(STACK_ENGINES)}")
     if not self.stack_window_s > 0:
       raise ValueError(f"stack window {self.stack_window_s!r} s: expected > 0")
 
@@ -76,7 +79,7 @@ class FollowerResult:
   traces: list[LeaderTrace]
   fits: dict[str, FitResult]
   stack_fits: dict[str, FitResult]
-  window: LeaderTrace | None                   # the lockstep runs' stretch
+  window: LeaderTrace | None                   # the stack runs' stretch
   window_sims: dict[str, tuple[np.ndarray, np.ndarray]]   # model/run name -> (spacing, speed) on the window
   json: dict
 
@@ -240,17 +243,17 @@ def _follower(cp: CleanPlatoon, i: int, oscs, matches, opt: AnalysisOptions, say
   if opt.stack and window is not None:
     calib["stack"] = {}
     for planner in opt.stack_planners:
-      eng = LockstepStackEngine(planner, base_overrides=headway_overrides(planner, calib.get("linear")))
+      eng = STACK_ENGINES[opt.stack_engine](planner, base_overrides=headway_overrides(planner, calib.get("linear")))
       t0 = time.monotonic()
       fit = calibrate(eng, [window], opt.fit)
       stack_fits[planner] = fit
       calib["stack"][planner] = {**fit.to_json(), "planner": planner,
                                  "gain_scale_per_gb_scale": _num(fit.params["gain_scale"] / fit.params["gb_scale"]),
-                                 "headway_from": "linear fit" if lin else "Civic defaults",
+                                 "headway_from": "linear fit" if lin else "Civic defaults", "engine": opt.stack_engine,
                                  "window_s": [_num(window.t0_abs), _num(window.t0_abs + window.duration_s)]}
       window_sims[f"stack {planner}"] = fit.simulated[0]
       say(f"  follower {i} stack ({planner}): S={fit.params['gb_scale']:.2f}, gain x{fit.params['gain_scale']:.2f}; "
-          f"RMSE {fit.rmse_spacing_m:.2f} m, {fit.rmse_speed_mps:.2f} m/s ({fit.evaluations} runs, "
+          f"RMSE {fit.rmse_spacing_m:.2f} m, {fit.rmse_speed_mps:.2f} m/s ({fit.evaluations} stacks, {fit.runs} runs, "
           f"{time.monotonic() - t0:.0f} s)")
   j["calibration"] = calib
   if window_sims:
@@ -274,10 +277,10 @@ def _drive(cp, i, oscs, matches, opt, window, calib, stack_fits, window_sims, k_
     real_amp.append(r["amplification"] if inside else None)
   out["real"] = {"amplification": real_amp}
   for planner in opt.stack_planners:
-    settings = {"default": (LockstepStackEngine(planner), None)}
+    settings = {"default": (STACK_ENGINES[opt.stack_engine](planner), None)}
     fitted_overrides = headway_overrides(planner, calib.get("linear"))
     if fitted_overrides or planner in stack_fits:
-      eng = LockstepStackEngine(planner, base_overrides=fitted_overrides)
+      eng = STACK_ENGINES[opt.stack_engine](planner, base_overrides=fitted_overrides)
       theta = np.array(list(stack_fits[planner].params.values())) if planner in stack_fits else None
       settings["fitted"] = (eng, theta)
     res = {}

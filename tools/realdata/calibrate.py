@@ -6,10 +6,14 @@ minimised by scipy.optimize.least_squares (trust-region reflective, the paramete
 
 Starts: for a batched engine (one run simulates many parameter sets), `screen` candidates (a Latin
 hypercube over the bounds, log-uniform for scale parameters, plus the engine's typical values) are
-simulated in one run and the best `starts` of them are refined; the Jacobian is a forward difference,
-all P columns in one batched run. For an engine that runs one parameter set at a time (the lockstep
-stack) a coarse grid (`grid` values per parameter) is run instead and its best point refined with at
-most `refine_nfev` further evaluations (fewer, coarser steps: each one is a full stack simulation).
+simulated in one run and the best `starts` of them are refined; the Jacobian is a forward difference whose
+P columns are simulated in the same run as the point itself (one run per trial point gives both its
+residuals and, if the step is taken, its Jacobian: an engine's run costs about as much for P + 1 rows as for
+one, and the stack on the batch engine is seconds a run). An engine that says quantized = True (the stack:
+its CAN rounds wheel speeds and commands) gets the coarse step `fd_step_coarse`, the others `fd_step`.
+For an engine that runs one parameter set at a time (the lockstep stack) a coarse grid (`grid` values per
+parameter) is run instead and its best point refined with at most `refine_nfev` further evaluations (each
+one is a full stack simulation).
 
 Confidence: the Gauss-Newton covariance sigma^2 (J^T J)^-1 at the optimum (sigma^2 = SSR / (n - p)),
 inflated by n / n_eff for the autocorrelation of the residuals (10 Hz trajectory errors are far from
@@ -42,8 +46,8 @@ class FitOptions:
   screen: int = 64               # candidates screened in one batched run
   grid: int = 3                  # values per parameter of the coarse grid (unbatched engines)
   refine_nfev: int = 4           # further evaluations refining the best grid point (unbatched engines)
-  fd_step: float = 1e-5          # forward-difference step, fraction of each parameter's range (batched)
-  fd_step_coarse: float = 0.03   # same for unbatched engines (the stack's CAN quantisation makes tiny steps noise)
+  fd_step: float = 1e-5          # forward-difference step, fraction of each parameter's range (smooth engines)
+  fd_step_coarse: float = 0.03   # same for quantized engines (the stack's CAN quantisation makes tiny steps noise)
   max_nfev: int = 100            # per local refinement
   seed: int = 0
 
@@ -67,11 +71,12 @@ class FitResult:
   cost: float
   n_samples: int
   n_eff: float
-  evaluations: int
+  evaluations: int               # parameter sets simulated
   wall_s: float
   simulated: list[tuple[np.ndarray, np.ndarray]] = field(default_factory=list, repr=False)  # per trace
   tied: list = field(default_factory=list)    # [name, name, correlation]: pairs the data cannot separate
   extra: dict = field(default_factory=dict)
+  runs: int = 0                   # engine calls (a batched engine simulates many parameter sets per call)
 
   def to_json(self) -> dict:
     out = {**{k: _num(v) for k, v in self.params.items()},
@@ -82,7 +87,7 @@ class FitResult:
            "confidence": "jacobian covariance, inflated for autocorrelated residuals",
            "min_spacing_sim_m": _num(min(float(np.min(s)) for s, _ in self.simulated)) if self.simulated else None,
            "n_samples": self.n_samples, "n_eff": _num(self.n_eff), "evaluations": self.evaluations,
-           "wall_s": round(self.wall_s, 2)}
+           "runs": self.runs, "wall_s": round(self.wall_s, 2)}
     out.update(self.extra)
     return out
 
@@ -93,22 +98,26 @@ def _num(x: float) -> float | None:
 
 
 class _Objective:
-  """Residuals of parameter sets over the traces, counting engine evaluations."""
+  """Residuals of parameter sets over the traces, counting engine evaluations (parameter sets) and runs (calls).
+  For a batched engine fun(x) simulates x and its forward-difference points in one run and keeps the Jacobian."""
 
-  def __init__(self, engine: FollowerEngine, traces: list[LeaderTrace], w: float):
+  def __init__(self, engine: FollowerEngine, traces: list[LeaderTrace], w: float, lo: np.ndarray, hi: np.ndarray,
+               rel_step: float):
     self.engine, self.traces, self.w = engine, traces, w
-    self.evaluations = 0
-    self._cache: dict[bytes, np.ndarray] = {}
+    self.lo, self.hi, self.rel_step = lo, hi, rel_step
+    self.evaluations = self.runs = 0
+    self._cache: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
 
   def residuals(self, theta: np.ndarray) -> np.ndarray:
     """theta (B, P) -> residuals (B, R)."""
     theta = np.atleast_2d(theta)
     if self.engine.batched:
       out = [self._one_batch(theta, tr) for tr in self.traces]
-      self.evaluations += theta.shape[0]
+      self.runs += len(self.traces)
     else:
       out = [np.concatenate([self._one_batch(th[None, :], tr) for th in theta]) for tr in self.traces]
-      self.evaluations += theta.shape[0]
+      self.runs += len(self.traces) * theta.shape[0]
+    self.evaluations += theta.shape[0]
     return np.concatenate(out, axis=1)
 
   def _one_batch(self, theta: np.ndarray, tr: LeaderTrace) -> np.ndarray:
@@ -116,19 +125,32 @@ class _Objective:
     r = np.concatenate([s - tr.spacing, self.w * (v - tr.speed)], axis=1)
     return np.where(np.isfinite(r), r, 1e3)   # a diverged run is a bad fit, not a crash
 
-  def fun(self, x: np.ndarray) -> np.ndarray:
-    key = np.asarray(x, float).tobytes()
-    if key not in self._cache:
-      self._cache = {key: self.residuals(x[None, :])[0]}
-    return self._cache[key]
+  def _steps(self, x: np.ndarray) -> np.ndarray:
+    h = self.rel_step * (self.hi - self.lo)
+    return np.where(x + h > self.hi, -h, h)   # step inward at the upper bound
 
-  def jac(self, x: np.ndarray, lo: np.ndarray, hi: np.ndarray, rel_step: float) -> np.ndarray:
-    h = rel_step * (hi - lo)
-    h = np.where(x + h > hi, -h, h)   # step inward at the upper bound
-    pts = x[None, :] + np.diag(h)
-    r0 = self.fun(x)
-    r = self.residuals(pts)
-    return ((r - r0[None, :]) / h[:, None]).T
+  def _evaluate(self, x: np.ndarray, with_jac: bool) -> tuple[np.ndarray, np.ndarray | None]:
+    key = np.asarray(x, float).tobytes()
+    hit = self._cache.get(key)
+    if hit is not None and (hit[1] is not None or not with_jac):
+      return hit
+    h = self._steps(x)
+    if self.engine.batched:   # the point and its difference points: one run
+      r = self.residuals(np.vstack([x[None, :], x[None, :] + np.diag(h)]))
+      r0, jac = r[0], ((r[1:] - r[0][None, :]) / h[:, None]).T
+    elif with_jac:
+      r0 = hit[0] if hit is not None else self.residuals(x[None, :])[0]
+      jac = ((self.residuals(x[None, :] + np.diag(h)) - r0[None, :]) / h[:, None]).T
+    else:
+      r0, jac = self.residuals(x[None, :])[0], None
+    self._cache = {key: (r0, jac)}
+    return r0, jac
+
+  def fun(self, x: np.ndarray) -> np.ndarray:
+    return self._evaluate(x, False)[0]
+
+  def jac(self, x: np.ndarray) -> np.ndarray:
+    return self._evaluate(x, True)[1]
 
 
 def _candidates(engine: FollowerEngine, n: int, seed: int) -> np.ndarray:
@@ -169,8 +191,8 @@ def effective_samples(r: np.ndarray) -> float:
   return float(n / max(1.0 + 2.0 * float(np.sum(acf[1:stop])), 1.0))
 
 
-def _confidence(obj: _Objective, x: np.ndarray, lo, hi, rel_step: float, n_traces_channels: list[np.ndarray]):
-  J = obj.jac(x, lo, hi, rel_step)
+def _confidence(obj: _Objective, x: np.ndarray, n_traces_channels: list[np.ndarray]):
+  J = obj.jac(x)
   r = obj.fun(x)
   n, p = r.size, x.size
   n_eff = sum(effective_samples(c) for c in n_traces_channels) if n_traces_channels else float(n)
@@ -190,26 +212,24 @@ def calibrate(engine: FollowerEngine, traces: list[LeaderTrace], options: FitOpt
   if not traces:
     raise ValueError("no good stretch of data to calibrate on")
   t_start = time.monotonic()
-  obj = _Objective(engine, traces, opt.speed_weight_s)
   lo = np.array([p.lower for p in engine.params], float)
   hi = np.array([p.upper for p in engine.params], float)
   names = [p.name for p in engine.params]
-
+  rel_step = opt.fd_step_coarse if getattr(engine, "quantized", False) else opt.fd_step
+  obj = _Objective(engine, traces, opt.speed_weight_s, lo, hi, rel_step)
   if engine.batched:
     cands = _candidates(engine, opt.screen, opt.seed)
-    rel_step, nfev = opt.fd_step, opt.max_nfev
-    n_starts = opt.starts
+    nfev, n_starts = opt.max_nfev, opt.starts
   else:
     cands = _grid(engine, opt.grid)
-    rel_step, nfev = opt.fd_step_coarse, opt.refine_nfev
-    n_starts = 1
+    nfev, n_starts = opt.refine_nfev, 1
   cost0 = 0.5 * np.sum(obj.residuals(cands) ** 2, axis=1)
   order = np.argsort(cost0)
   best_x, best_cost = cands[order[0]], float(cost0[order[0]])
   for i in order[:n_starts]:
     x0 = np.clip(cands[i], lo, hi)
     try:
-      res = least_squares(obj.fun, x0, jac=lambda x: obj.jac(x, lo, hi, rel_step), bounds=(lo, hi),
+      res = least_squares(obj.fun, x0, jac=obj.jac, bounds=(lo, hi),
                           x_scale=hi - lo, method="trf", max_nfev=nfev)
     except (ValueError, np.linalg.LinAlgError):
       continue
@@ -217,12 +237,13 @@ def calibrate(engine: FollowerEngine, traces: list[LeaderTrace], options: FitOpt
       best_x, best_cost = res.x, float(res.cost)
 
   sims = [engine.simulate(best_x[None, :], tr) for tr in traces]
-  obj.evaluations += len(traces) if not engine.batched else 1
+  obj.evaluations += 1
+  obj.runs += len(traces)
   es = np.concatenate([s[0] - tr.spacing for (s, _), tr in zip(sims, traces)])
   ev = np.concatenate([v[0] - tr.speed for (_, v), tr in zip(sims, traces)])
   channels = [s[0] - tr.spacing for (s, _), tr in zip(sims, traces)] + \
              [v[0] - tr.speed for (_, v), tr in zip(sims, traces)]
-  std, n_eff, corr = _confidence(obj, best_x, lo, hi, rel_step, channels)
+  std, n_eff, corr = _confidence(obj, best_x, channels)
   tied = [[names[a], names[b], round(float(corr[a, b]), 4)] for a in range(len(names)) for b in range(a + 1, len(names))
           if abs(corr[a, b]) > TIED_CORRELATION]
   span = hi - lo
@@ -232,4 +253,4 @@ def calibrate(engine: FollowerEngine, traces: list[LeaderTrace], options: FitOpt
   return FitResult(engine.name, dict(zip(names, map(float, best_x))), dict(zip(names, map(float, std))), ci, at_bound,
                    float(np.sqrt(np.mean(es ** 2))), float(np.sqrt(np.mean(ev ** 2))), best_cost, int(es.size),
                    float(n_eff), obj.evaluations, time.monotonic() - t_start,
-                   [(s[0], v[0]) for s, v in sims], tied=tied)
+                   [(s[0], v[0]) for s, v in sims], tied=tied, runs=obj.runs)

@@ -21,7 +21,7 @@ from tools.realdata.calibrate import FitOptions
 from tools.realdata.openacc import OpenAccError
 from tools.realdata.oscillations import OscillationOptions
 from tools.realdata.quality import QualityOptions
-from tools.realdata.stack import STACK_PLANNERS
+from tools.realdata.stack import STACK_ENGINES, STACK_PLANNERS
 
 
 def _csv_list(kind: str, allowed: tuple[str, ...] | None = None):
@@ -101,12 +101,15 @@ def build_parser() -> argparse.ArgumentParser:
   o.add_argument("--models", type=_csv_list("--models", MODELS), default=MODELS,
                  help=f"follower models to calibrate (default {','.join(MODELS)})")
   o.add_argument("--stack", action="store_true",
-                 help="also calibrate our full stack (S and gain scale free) on the lockstep engine (slow)")
+                 help="also calibrate our full stack (S and gain scale free)")
+  o.add_argument("--stack-engine", choices=tuple(STACK_ENGINES), default=AnalysisOptions.stack_engine,
+                 help="engine of our stack for --stack and the drive: batch (multi-start least squares, default) or "
+                      "lockstep (every daemon and the CAN frames; slow: a coarse grid and a short refinement)")
   o.add_argument("--stack-planners", type=_csv_list("--stack-planners", STACK_PLANNERS), default=("linear",),
                  help="planners of our stack for --stack and the drive (linear,mpc; default linear)")
   o.add_argument("--no-drive", action="store_true", help="do not drive our stack behind the real leaders")
   o.add_argument("--stack-window-s", type=_positive, default=AnalysisOptions.stack_window_s,
-                 help="s of data the lockstep runs cover, around each follower's largest oscillation "
+                 help="s of data the stack runs cover, around each follower's largest oscillation "
                       "(widened to hold it whole)")
   q = QualityOptions()
   o.add_argument("--bridge-max-s", type=_nonneg, default=q.bridge_max_s, help="longest gap bridged; longer are cut")
@@ -126,7 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
                  help="weight (s) of the speed residual against the spacing residual (m)")
   o.add_argument("--starts", type=_count, default=f.starts, help="local refinements of the multi-start")
   o.add_argument("--screen", type=_count, default=f.screen, help="candidates screened per multi-start")
-  o.add_argument("--grid", type=_count, default=f.grid, help="grid values per parameter of the --stack calibration")
+  o.add_argument("--grid", type=_count, default=f.grid,
+                 help="grid values per parameter of the --stack calibration on the lockstep engine")
   o.add_argument("--seed", type=int, default=f.seed)
   o.add_argument("--no-plots", action="store_true", help="realdata.json only")
   o.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -138,7 +142,8 @@ def options_from_args(a: argparse.Namespace) -> AnalysisOptions:
     quality=QualityOptions(a.bridge_max_s, a.jump_mps, a.max_accel, a.min_segment_s, a.accel_window_s),
     oscillation=OscillationOptions(a.osc_min_dv, a.max_lag_s),
     fit=FitOptions(speed_weight_s=a.speed_weight, starts=a.starts, screen=a.screen, grid=a.grid, seed=a.seed),
-    models=tuple(a.models), stack=a.stack, stack_planners=tuple(a.stack_planners), drive=not a.no_drive,
+    models=tuple(a.models), stack=a.stack, stack_engine=a.stack_engine, stack_planners=tuple(a.stack_planners),
+    drive=not a.no_drive,
     stack_window_s=a.stack_window_s, followers=a.followers, time_window=a.window,
     cars=list(a.cars) if a.cars else None)
 

@@ -11,7 +11,7 @@ measured path plus the measured spacing (x_lead = s_meas + int v_f,meas dt), so 
 the follower's real speed reproduces its real spacing exactly, whatever the small bias between the
 Doppler speeds and the GNSS spacing. Here: the linear ACC law with a first-order low-level response and
 IDM, both calling the planner code the stack runs (paper_desired_speed, idm_accel) on arrays. The full
-stack on the lockstep engine lives in tools/realdata/stack.py; a batch engine plugs in the same way.
+stack (batch and lockstep engines) lives in tools/realdata/stack.py and plugs in the same way.
 """
 from __future__ import annotations
 

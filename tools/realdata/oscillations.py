@@ -39,7 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tools.analysis.string_stability import DT_HAT, min_time_gap
+from selfdrive.common.realtime import DT_PLAN
+from tools.analysis.string_stability import i_linear_closed, min_time_gap
 from tools.realdata.openacc import _runs
 
 
@@ -212,15 +213,14 @@ def _edges(v: np.ndarray, p: TurningPoint, tp: TurningPoint, frac: float) -> tup
 def ss_index_linear_lagged(t: np.ndarray, v: np.ndarray, v_leader: np.ndarray, k: float, tau: float, i0: int,
                            i1: int, dv_lead: float) -> float:
   """The paper's closed form I_linear = -k tau + k / |dv_lead| sum |v_rel| dt_hat over the follower's
-  [T1, T1 + dT] (samples i0..i1, resampled to the planner's dt_hat), with |dv_lead| the LEADER'S change over
+  [T1, T1 + dT] (samples i0..i1, at the planner's step DT_PLAN), with |dv_lead| the LEADER'S change over
   its own phase. (tools/analysis takes dv_lead over the follower's window: right when the follower reacts
   within a fraction of the lead's long ramp, as in the paper's simulation, but real ACC cars lag their
   leader by 1-5 s through dips of a few seconds, and that window then misses most of the leader's change.)"""
-  tt = np.arange(t[i0], t[i1] + 1e-9, DT_HAT)
-  if len(tt) < 2 or dv_lead <= 1e-6:
+  tt = np.arange(t[i0], t[i1] + 1e-9, DT_PLAN)
+  if len(tt) < 2:
     return float("nan")
-  v_rel = np.abs(np.interp(tt, t, v_leader) - np.interp(tt, t, v))
-  return float(-k * tau + k / dv_lead * np.sum(v_rel) * DT_HAT)
+  return i_linear_closed(np.interp(tt, t, v_leader), np.interp(tt, t, v), 0, len(tt), k, tau, DT_PLAN, dv_lead)
 
 
 def _num(x) -> float | None:
