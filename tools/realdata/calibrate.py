@@ -6,10 +6,11 @@ minimised by scipy.optimize.least_squares (trust-region reflective, the paramete
 
 Starts: for a batched engine (one run simulates many parameter sets), `screen` candidates (a Latin
 hypercube over the bounds, log-uniform for scale parameters, plus the engine's typical values) are
-simulated in one run and the best `starts` of them are refined; the Jacobian is a forward difference whose
-P columns are simulated in the same run as the point itself (one run per trial point gives both its
-residuals and, if the step is taken, its Jacobian: an engine's run costs about as much for P + 1 rows as for
-one, and the stack on the batch engine is seconds a run). An engine that says quantized = True (the stack:
+simulated in one run and the best `starts` of them are refined side by side; the Jacobian is a forward
+difference whose P columns are simulated in the same run as the point itself, and the starts' trial points
+go to the engine together (_Batcher): one run per round of trial points gives every start its residuals and,
+if its step is taken, its Jacobian. A run of the stack on the batch engine costs seconds, about the same for
+1 or 20 rows. An engine that says quantized = True (the stack:
 its CAN rounds wheel speeds and commands) gets the coarse step `fd_step_coarse`, the others `fd_step`.
 For an engine that runs one parameter set at a time (the lockstep stack) a coarse grid (`grid` values per
 parameter) is run instead and its best point refined with at most `refine_nfev` further evaluations (each
@@ -28,6 +29,7 @@ own noise (errors in variables) is not in it, so with noisy data the intervals a
 """
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -98,15 +100,13 @@ def _num(x: float) -> float | None:
 
 
 class _Objective:
-  """Residuals of parameter sets over the traces, counting engine evaluations (parameter sets) and runs (calls).
-  For a batched engine fun(x) simulates x and its forward-difference points in one run and keeps the Jacobian."""
+  """Residuals of parameter sets over the traces, counting engine evaluations (parameter sets) and runs (calls)."""
 
   def __init__(self, engine: FollowerEngine, traces: list[LeaderTrace], w: float, lo: np.ndarray, hi: np.ndarray,
                rel_step: float):
     self.engine, self.traces, self.w = engine, traces, w
     self.lo, self.hi, self.rel_step = lo, hi, rel_step
     self.evaluations = self.runs = 0
-    self._cache: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
 
   def residuals(self, theta: np.ndarray) -> np.ndarray:
     """theta (B, P) -> residuals (B, R)."""
@@ -125,24 +125,32 @@ class _Objective:
     r = np.concatenate([s - tr.spacing, self.w * (v - tr.speed)], axis=1)
     return np.where(np.isfinite(r), r, 1e3)   # a diverged run is a bad fit, not a crash
 
-  def _steps(self, x: np.ndarray) -> np.ndarray:
-    h = self.rel_step * (self.hi - self.lo)
-    return np.where(x + h > self.hi, -h, h)   # step inward at the upper bound
+
+class _Refinement:
+  """fun and jac of one local refinement, evaluating through `rows` (theta (B, P) -> residuals (B, R)): the
+  objective itself, or a _Batcher shared with the other starts. For a batched engine fun(x) simulates x and its
+  forward-difference points together and keeps the Jacobian for the jac(x) that follows an accepted step."""
+
+  def __init__(self, obj: _Objective, rows=None):
+    self.obj, self.rows = obj, rows or obj.residuals
+    self._cache: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
 
   def _evaluate(self, x: np.ndarray, with_jac: bool) -> tuple[np.ndarray, np.ndarray | None]:
     key = np.asarray(x, float).tobytes()
     hit = self._cache.get(key)
     if hit is not None and (hit[1] is not None or not with_jac):
       return hit
-    h = self._steps(x)
-    if self.engine.batched:   # the point and its difference points: one run
-      r = self.residuals(np.vstack([x[None, :], x[None, :] + np.diag(h)]))
+    o = self.obj
+    h = o.rel_step * (o.hi - o.lo)
+    h = np.where(x + h > o.hi, -h, h)   # step inward at the upper bound
+    if o.engine.batched:
+      r = self.rows(np.vstack([x[None, :], x[None, :] + np.diag(h)]))
       r0, jac = r[0], ((r[1:] - r[0][None, :]) / h[:, None]).T
     elif with_jac:
-      r0 = hit[0] if hit is not None else self.residuals(x[None, :])[0]
-      jac = ((self.residuals(x[None, :] + np.diag(h)) - r0[None, :]) / h[:, None]).T
+      r0 = hit[0] if hit is not None else self.rows(x[None, :])[0]
+      jac = ((self.rows(x[None, :] + np.diag(h)) - r0[None, :]) / h[:, None]).T
     else:
-      r0, jac = self.residuals(x[None, :])[0], None
+      r0, jac = self.rows(x[None, :])[0], None
     self._cache = {key: (r0, jac)}
     return r0, jac
 
@@ -151,6 +159,77 @@ class _Objective:
 
   def jac(self, x: np.ndarray) -> np.ndarray:
     return self._evaluate(x, True)[1]
+
+
+class _Batcher:
+  """The starts' refinements side by side, one thread each (for control flow only: one runs at a time): their
+  requests wait until every live refinement has one, then all go to the engine in ONE run. A run of the stack
+  costs about the same for 1 or 20 rows, so 4 starts cost about what the longest one does alone. Each row's
+  result does not depend on the rows beside it, so the fit is the same as running the starts one by one."""
+
+  def __init__(self, residuals, n: int):
+    self._residuals, self._live, self._pending = residuals, n, []
+    self._cv = threading.Condition()
+
+  def __call__(self, theta: np.ndarray) -> np.ndarray:
+    slot: dict = {}
+    with self._cv:
+      self._pending.append((theta, slot))
+      self._run_if_all_wait()
+      while not slot:
+        self._cv.wait()
+    if "error" in slot:
+      raise slot["error"]
+    return slot["r"]
+
+  def done(self) -> None:
+    with self._cv:
+      self._live -= 1
+      self._run_if_all_wait()
+
+  def _run_if_all_wait(self) -> None:   # the lock is held
+    if not self._pending or len(self._pending) < self._live:
+      return
+    batch, self._pending = self._pending, []
+    try:
+      r = self._residuals(np.vstack([t for t, _ in batch]))
+      i = 0
+      for t, slot in batch:
+        slot["r"], i = r[i:i + len(t)], i + len(t)
+    except Exception as e:   # noqa: BLE001 (handed to every waiting refinement, which raises it)
+      for _, slot in batch:
+        slot["error"] = e
+    self._cv.notify_all()
+
+
+def _refine(obj: _Objective, starts: list[np.ndarray], nfev: int) -> list:
+  """least_squares from each start (None where it failed), the starts' evaluations batched together."""
+  from scipy.optimize import least_squares
+  lo, hi = obj.lo, obj.hi
+  results: list = [None] * len(starts)
+  batcher = _Batcher(obj.residuals, len(starts)) if obj.engine.batched and len(starts) > 1 else None
+
+  def one(j: int) -> None:
+    ref = _Refinement(obj, batcher)
+    try:
+      results[j] = least_squares(ref.fun, np.clip(starts[j], lo, hi), jac=ref.jac, bounds=(lo, hi),
+                                 x_scale=hi - lo, method="trf", max_nfev=nfev)
+    except (ValueError, np.linalg.LinAlgError):
+      pass
+    finally:
+      if batcher is not None:
+        batcher.done()
+
+  if batcher is None:
+    for j in range(len(starts)):
+      one(j)
+    return results
+  threads = [threading.Thread(target=one, args=(j,), daemon=True) for j in range(len(starts))]
+  for th in threads:
+    th.start()
+  for th in threads:
+    th.join()
+  return results
 
 
 def _candidates(engine: FollowerEngine, n: int, seed: int) -> np.ndarray:
@@ -192,8 +271,9 @@ def effective_samples(r: np.ndarray) -> float:
 
 
 def _confidence(obj: _Objective, x: np.ndarray, n_traces_channels: list[np.ndarray]):
-  J = obj.jac(x)
-  r = obj.fun(x)
+  ref = _Refinement(obj)
+  J = ref.jac(x)
+  r = ref.fun(x)
   n, p = r.size, x.size
   n_eff = sum(effective_samples(c) for c in n_traces_channels) if n_traces_channels else float(n)
   sigma2 = float(np.dot(r, r)) / max(n - p, 1)
@@ -206,7 +286,6 @@ def _confidence(obj: _Objective, x: np.ndarray, n_traces_channels: list[np.ndarr
 
 def calibrate(engine: FollowerEngine, traces: list[LeaderTrace], options: FitOptions | None = None) -> FitResult:
   """Fit `engine` to the follower in `traces` (see the module docstring)."""
-  from scipy.optimize import least_squares
   opt = options or FitOptions()
   opt.validate()
   if not traces:
@@ -226,14 +305,8 @@ def calibrate(engine: FollowerEngine, traces: list[LeaderTrace], options: FitOpt
   cost0 = 0.5 * np.sum(obj.residuals(cands) ** 2, axis=1)
   order = np.argsort(cost0)
   best_x, best_cost = cands[order[0]], float(cost0[order[0]])
-  for i in order[:n_starts]:
-    x0 = np.clip(cands[i], lo, hi)
-    try:
-      res = least_squares(obj.fun, x0, jac=obj.jac, bounds=(lo, hi),
-                          x_scale=hi - lo, method="trf", max_nfev=nfev)
-    except (ValueError, np.linalg.LinAlgError):
-      continue
-    if res.cost < best_cost:
+  for res in _refine(obj, [cands[i] for i in order[:n_starts]], nfev):
+    if res is not None and res.cost < best_cost:
       best_x, best_cost = res.x, float(res.cost)
 
   sims = [engine.simulate(best_x[None, :], tr) for tr in traces]
