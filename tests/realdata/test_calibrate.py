@@ -82,3 +82,43 @@ def test_options_are_checked():
     FitOptions(speed_weight_s=-1).validate()
   with pytest.raises(ValueError, match="no good stretch"):
     calibrate(LinearAccEngine(), [])
+
+
+def _trace_for(engine, truth: dict, seed: int = 1) -> LeaderTrace:
+  p = make_platoon([engine], [np.array(list(truth.values()))], duration_s=60.0, seed=seed)
+  return LeaderTrace.from_measured(0.1, p.speed[0], p.speed[1], p.spacing[0])
+
+
+def test_starts_side_by_side_fit_as_one_by_one_in_fewer_runs():
+  """The starts' trial points share engine runs (_Batcher); each row's result is its own, so every start ends
+  exactly where it ends alone."""
+  from tools.realdata.calibrate import _Objective, _refine
+  eng = LinearAccEngine()
+  tr = _trace_for(eng, LINEAR_TRUTH)
+  lo, hi = (np.array([getattr(p, b) for p in eng.params]) for b in ("lower", "upper"))
+  starts = [np.array([0.1, 0.5, 10.0, 0.3]), np.array([1.0, 2.5, 2.0, 2.0]), np.array([0.3, 1.5, 4.0, 0.5])]
+  together = _Objective(eng, [tr], 1.0, lo, hi, 1e-5)
+  res = _refine(together, starts, 100)
+  alone = _Objective(eng, [tr], 1.0, lo, hi, 1e-5)
+  one_by_one = [_refine(alone, [s], 100)[0] for s in starts]
+  for a, b in zip(res, one_by_one):
+    assert np.array_equal(a.x, b.x) and a.nfev == b.nfev
+  assert together.evaluations == alone.evaluations
+  assert together.runs < alone.runs and together.runs >= max(r.nfev for r in res)
+
+
+class _FailsLater(LinearAccEngine):
+  """An engine that breaks after a few runs: the error must reach the caller, not die in a refinement thread."""
+  calls = 0
+
+  def simulate(self, theta, trace):
+    _FailsLater.calls += 1
+    if _FailsLater.calls > 3:
+      raise RuntimeError("engine broke")
+    return super().simulate(theta, trace)
+
+
+def test_an_engine_error_during_the_refinements_is_raised():
+  tr = _trace_for(LinearAccEngine(), LINEAR_TRUTH)
+  with pytest.raises(RuntimeError, match="engine broke"):
+    calibrate(_FailsLater(), [tr], FitOptions(screen=8, starts=3))

@@ -207,6 +207,7 @@ def _refine(obj: _Objective, starts: list[np.ndarray], nfev: int) -> list:
   from scipy.optimize import least_squares
   lo, hi = obj.lo, obj.hi
   results: list = [None] * len(starts)
+  errors: list = []
   batcher = _Batcher(obj.residuals, len(starts)) if obj.engine.batched and len(starts) > 1 else None
 
   def one(j: int) -> None:
@@ -215,7 +216,9 @@ def _refine(obj: _Objective, starts: list[np.ndarray], nfev: int) -> list:
       results[j] = least_squares(ref.fun, np.clip(starts[j], lo, hi), jac=ref.jac, bounds=(lo, hi),
                                  x_scale=hi - lo, method="trf", max_nfev=nfev)
     except (ValueError, np.linalg.LinAlgError):
-      pass
+      pass    # this start failed (e.g. a singular step): the others and the screened best remain
+    except BaseException as e:   # noqa: BLE001 (an engine error: raised in the caller, not lost in a thread)
+      errors.append(e)
     finally:
       if batcher is not None:
         batcher.done()
@@ -223,12 +226,14 @@ def _refine(obj: _Objective, starts: list[np.ndarray], nfev: int) -> list:
   if batcher is None:
     for j in range(len(starts)):
       one(j)
-    return results
-  threads = [threading.Thread(target=one, args=(j,), daemon=True) for j in range(len(starts))]
-  for th in threads:
-    th.start()
-  for th in threads:
-    th.join()
+  else:
+    threads = [threading.Thread(target=one, args=(j,), daemon=True) for j in range(len(starts))]
+    for th in threads:
+      th.start()
+    for th in threads:
+      th.join()
+  if errors:
+    raise errors[0]
   return results
 
 
