@@ -87,8 +87,8 @@ def test_bad_options_for_the_file(synthetic_file, tmp_path, capsys, args, messag
   assert message in err and "\n" not in err
 
 
-@pytest.mark.parametrize("args", [["--models", "gipps"], ["--stack-planners", "idm"], ["--window", "5:1"],
-                                  ["--jump-mps", "0"], ["--starts", "0"], ["--followers", "x"]])
+@pytest.mark.parametrize("args", [["--models", "gipps"], ["--stack-planners", "idm"], ["--stack-engine", "warp"],
+                                  ["--window", "5:1"], ["--jump-mps", "0"], ["--starts", "0"], ["--followers", "x"]])
 def test_usage_errors_exit_2(synthetic_file, tmp_path, capsys, args):
   with pytest.raises(SystemExit) as e:
     main(["openacc", str(synthetic_file), "--out", str(tmp_path), *args])

@@ -126,3 +126,25 @@ def test_linear_pi_stack_calibration_on_lockstep_finds_its_loop_gain():
   assert fit.params["gain_scale"] / fit.params["gb_scale"] == pytest.approx(1.3 / 4.2, rel=0.05)
   assert fit.rmse_spacing_m < 0.1
   assert [t[:2] for t in fit.tied] == [["gb_scale", "gain_scale"]]
+
+
+@pytest.mark.slow
+def test_stack_calibration_on_a_real_follower_with_the_batch_engine():
+  """--stack on a shared OpenACC file (skipped when absent): the TOYOTA_RAV4 behind the MAZDA_3 on a 25 s
+  window, multi-start on the batch engine; the fitted stack re-run on the lockstep engine is the same car."""
+  from tests.conftest import shared_data
+  from tools.realdata.analysis import AnalysisOptions, analyse
+  path = shared_data("openacc_zalazone", "short_setting_dynamic_part22.csv")
+  an = analyse(str(path), AnalysisOptions(models=("linear",), stack=True, drive=False, stack_window_s=25.0,
+                                          followers=(3,), fit=FitOptions(screen=8, starts=2)))
+  (f,) = an.followers
+  st = f.json["calibration"]["stack"]["linear"]
+  assert st["engine"] == "batch" and st["runs"] < st["evaluations"]
+  assert 1.5 <= st["gb_scale"] <= 8.0 and 0.25 <= st["gain_scale"] <= 4.0
+  assert 0 < st["rmse_spacing_m"] < 10 and 0 < st["rmse_speed_mps"] < 3
+  fit = f.stack_fits["linear"]
+  eng = LockstepStackEngine("linear", base_overrides=headway_overrides("linear", f.json["calibration"]["linear"]))
+  s_l, v_l = eng.simulate(np.array([list(fit.params.values())]), f.window)
+  s_b, v_b = fit.simulated[0]
+  assert np.max(np.abs(v_b - v_l[0])) <= BATCH_TOL_MPS["linear"]
+  assert np.max(np.abs(s_b - s_l[0])) <= BATCH_TOL_MPS["linear"] * f.window.duration_s
