@@ -11,7 +11,9 @@ difference whose P columns are simulated in the same run as the point itself, an
 go to the engine together (_Batcher): one run per round of trial points gives every start its residuals and,
 if its step is taken, its Jacobian. A run of the stack on the batch engine costs seconds, about the same for
 1 or 20 rows. An engine that says quantized = True (the stack:
-its CAN rounds wheel speeds and commands) gets the coarse step `fd_step_coarse`, the others `fd_step`.
+its CAN rounds wheel speeds and commands) gets the coarse step `fd_step_coarse` and stops refining at
+relative steps of `xtol_coarse` (0.1 %: far inside its confidence intervals; halves the stack's runs), the
+others `fd_step` and scipy's default tolerances.
 For an engine that runs one parameter set at a time (the lockstep stack) a coarse grid (`grid` values per
 parameter) is run instead and its best point refined with at most `refine_nfev` further evaluations (each
 one is a full stack simulation).
@@ -50,12 +52,18 @@ class FitOptions:
   refine_nfev: int = 4           # further evaluations refining the best grid point (unbatched engines)
   fd_step: float = 1e-5          # forward-difference step, fraction of each parameter's range (smooth engines)
   fd_step_coarse: float = 0.03   # same for quantized engines (the stack's CAN quantisation makes tiny steps noise)
+  xtol: float = 1e-8             # least_squares' xtol and ftol (smooth engines: scipy's defaults)
+  xtol_coarse: float = 1e-3      # same for quantized engines: their output is piecewise constant below ~0.1 %
+                                 # steps, so shrinking the trust region further only costs runs (each seconds)
   max_nfev: int = 100            # per local refinement
   seed: int = 0
 
   def validate(self) -> None:
     if not (np.isfinite(self.speed_weight_s) and self.speed_weight_s >= 0):
       raise ValueError(f"speed_weight_s = {self.speed_weight_s!r}: expected a number >= 0")
+    for name in ("xtol", "xtol_coarse"):
+      if not (np.isfinite(getattr(self, name)) and 0 < getattr(self, name) < 1):
+        raise ValueError(f"{name} = {getattr(self, name)!r}: expected a number in (0, 1)")
     for name in ("starts", "screen", "grid", "max_nfev"):
       if int(getattr(self, name)) < 1:
         raise ValueError(f"{name} = {getattr(self, name)!r}: expected an integer >= 1")
@@ -202,7 +210,7 @@ class _Batcher:
     self._cv.notify_all()
 
 
-def _refine(obj: _Objective, starts: list[np.ndarray], nfev: int) -> list:
+def _refine(obj: _Objective, starts: list[np.ndarray], nfev: int, tol: float = 1e-8) -> list:
   """least_squares from each start (None where it failed), the starts' evaluations batched together."""
   from scipy.optimize import least_squares
   lo, hi = obj.lo, obj.hi
@@ -214,7 +222,7 @@ def _refine(obj: _Objective, starts: list[np.ndarray], nfev: int) -> list:
     ref = _Refinement(obj, batcher)
     try:
       results[j] = least_squares(ref.fun, np.clip(starts[j], lo, hi), jac=ref.jac, bounds=(lo, hi),
-                                 x_scale=hi - lo, method="trf", max_nfev=nfev)
+                                 x_scale=hi - lo, method="trf", max_nfev=nfev, xtol=tol, ftol=tol)
     except (ValueError, np.linalg.LinAlgError):
       pass    # this start failed (e.g. a singular step): the others and the screened best remain
     except BaseException as e:   # noqa: BLE001 (an engine error: raised in the caller, not lost in a thread)
@@ -299,7 +307,8 @@ def calibrate(engine: FollowerEngine, traces: list[LeaderTrace], options: FitOpt
   lo = np.array([p.lower for p in engine.params], float)
   hi = np.array([p.upper for p in engine.params], float)
   names = [p.name for p in engine.params]
-  rel_step = opt.fd_step_coarse if getattr(engine, "quantized", False) else opt.fd_step
+  quantized = bool(getattr(engine, "quantized", False))
+  rel_step, tol = (opt.fd_step_coarse, opt.xtol_coarse) if quantized else (opt.fd_step, opt.xtol)
   obj = _Objective(engine, traces, opt.speed_weight_s, lo, hi, rel_step)
   if engine.batched:
     cands = _candidates(engine, opt.screen, opt.seed)
@@ -310,7 +319,7 @@ def calibrate(engine: FollowerEngine, traces: list[LeaderTrace], options: FitOpt
   cost0 = 0.5 * np.sum(obj.residuals(cands) ** 2, axis=1)
   order = np.argsort(cost0)
   best_x, best_cost = cands[order[0]], float(cost0[order[0]])
-  for res in _refine(obj, [cands[i] for i in order[:n_starts]], nfev):
+  for res in _refine(obj, [cands[i] for i in order[:n_starts]], nfev, tol):
     if res is not None and res.cost < best_cost:
       best_x, best_cost = res.x, float(res.cost)
 
