@@ -91,8 +91,8 @@ def test_mpc_pif_stack_calibration_recovers_S_and_the_gain_scale():
   """MPC + PIF: the feedforward k_f a_target / S is not scaled by the gain scale, so S and the gains are
   separately identified. A follower made by our stack (S = 4.2, gain x1.3, noisy) behind a dip: the
   multi-start fit on the batch engine recovers both within 5 %. Its sigma is optimistic (the noise of the
-  measured path that places the leader is not in it, README): the truth lies 2.7 sigma off here (3.6 with
-  seed 2), so the check is the one of test_confidence_is_of_the_right_size (a sigma 10x off fails)."""
+  measured path that places the leader is not in it, README): the truth lies 1.8 sigma off here, so the
+  check is the one of test_confidence_is_of_the_right_size (a sigma 10x off fails)."""
   eng = BatchStackEngine("mpc")
   fit = calibrate(eng, [_synthetic_follower(eng, [4.2, 1.3], 250)], FitOptions(screen=16, starts=2))
   for name, truth in (("gb_scale", 4.2), ("gain_scale", 1.3)):
