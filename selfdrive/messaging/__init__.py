@@ -13,6 +13,8 @@ from __future__ import annotations
 from bisect import bisect_left
 from collections.abc import Iterable, Mapping, Sequence
 
+import capnp
+
 from selfdrive.messaging.context import Context, InMemoryContext, Message, ZmqContext, default_context
 from selfdrive.messaging.schema import CAN_FIELDS, EVENT_LAYOUT, log, log_from_bytes
 from selfdrive.messaging.services import SERVICES, get_service
@@ -20,7 +22,7 @@ from selfdrive.messaging.services import SERVICES, get_service
 ALIVE_PERIODS = 10          # a service is dead after 10 expected periods without a message
 FREQ_TOLERANCE = 0.2        # freq_ok: measured rate within +-20% of the table's rate
 
-_new_event = log.Event.new_message
+_MallocMessageBuilder = capnp._MallocMessageBuilder   # pycapnp's, as its new_message uses it
 _LIST_SERVICES = frozenset(s for s in SERVICES if log.Event.schema.fields[s].proto.slot.type.which() == "list")
 
 __all__ = [
@@ -30,9 +32,15 @@ __all__ = [
 ]
 
 
+def _new_event():
+  # what log.Event.new_message() does (a MallocMessageBuilder, the same default first segment, so the
+  # same bytes) without its keyword handling, which costs twice the allocation itself
+  return _MallocMessageBuilder().init_root(log.Event)
+
+
 def new_message(service: str | None = None, size: int | None = None, **kwargs):
   """A new Event builder; with `service`, its union member is initialised (lists need `size`)."""
-  msg = _new_event(**kwargs) if kwargs else _new_event()   # valid defaults to true in the schema
+  msg = log.Event.new_message(**kwargs) if kwargs else _new_event()   # valid defaults to true in the schema
   if service is not None:
     _init_payload(msg, service, size)
   return msg
@@ -108,13 +116,17 @@ class PubMaster:
     self.sock = {s: self.context.publisher(get_service(s) and s, name) for s in services}
 
   def send(self, service: str, msg) -> None:
-    """Publish a builder (stamped with the context's clock), a CanEvent or already-serialized bytes."""
+    """Publish a builder (stamped with the context's clock), a CanEvent, already-serialized bytes or a
+    received Message (bytes and reader as they are: process replay's logged inputs)."""
     sock = self.sock.get(service)
     if sock is None:
       get_service(service)
       raise KeyError(f"PubMaster was not created with service {service!r} (has: {', '.join(self.sock)})")
     if isinstance(msg, bytes):
       sock.send(Message(msg))
+      return
+    if type(msg) is Message:
+      sock.send(msg)
       return
     frames = None
     if type(msg) is CanEvent:

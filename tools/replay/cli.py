@@ -91,8 +91,8 @@ def cmd_fit(a) -> int:
 
 
 def cmd_process(a) -> int:
-  from tools.replay.process_replay import CONFIGS, check_process
-  events = list(LogReader(a.route).raw())
+  from tools.replay.process_replay import CONFIGS, ReplayLog, check_process
+  events = ReplayLog(LogReader(a.route).raw())   # parsed once for every process checked
   ok = True
   for name in a.process or list(CONFIGS):
     res = check_process(name, events)

@@ -14,10 +14,12 @@ import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from itertools import groupby
+from operator import itemgetter
 
 from selfdrive.common.daemon import StepRunner
 from selfdrive.manager.process_config import replayable
-from selfdrive.messaging import InMemoryContext, PubMaster, log_from_bytes
+from selfdrive.messaging import InMemoryContext, Message, PubMaster, log_from_bytes
+from selfdrive.messaging.schema import LOG_MONO_TIME_FIELD
 
 TOLERANCE = 1e-7
 MAX_DIFFS_SHOWN = 20
@@ -90,75 +92,89 @@ def compare_events(logged, replayed, where: str) -> list[str]:
   return diffs
 
 
-def car_params_from(events: list):
-  for e in events:
-    if e.which() == "carParams":
-      return e.carParams
-  raise ValueError("the log has no carParams event: cannot rebuild the process (is it a longpilot rlog?)")
+class ReplayLog:
+  """A log parsed once for process replay (every process checked on it shares the parse): `entries`,
+  its Events as (logMonoTime ns, service, bytes, reader), sorted by logMonoTime (stable: ties keep
+  their log order)."""
+
+  def __init__(self, log: Iterable):
+    entries = []
+    for x in log:
+      if isinstance(x, (bytes, bytearray)):
+        data = bytes(x)
+        e = log_from_bytes(data)
+      else:
+        data, e = x.as_builder().to_bytes(), x
+      entries.append((e._get_by_field(LOG_MONO_TIME_FIELD), e._which_str(), data, e))
+    entries.sort(key=itemgetter(0))
+    self.entries: list[tuple[int, str, bytes, object]] = entries
+
+  def car_params(self):
+    for _, which, _, e in self.entries:
+      if which == "carParams":
+        return e.carParams
+    raise ValueError("the log has no carParams event: cannot rebuild the process (is it a longpilot rlog?)")
 
 
-def as_raw(log: Iterable) -> list[tuple[bytes, object]]:
-  """(serialized bytes, Event) pairs from raw bytes (LogReader.raw()) or from Events."""
-  out = []
-  for x in log:
-    if isinstance(x, (bytes, bytearray)):
-      out.append((bytes(x), log_from_bytes(bytes(x))))
-    else:
-      out.append((x.as_builder().to_bytes(), x))
-  return out
-
-
-def replay_process(cfg: ProcessConfig, log: Iterable, CP=None, make=None) -> tuple[list, list]:
-  """Run one process on the logged inputs: (replayed, logged) outputs as (bytes, Event) in order."""
-  raw = sorted(as_raw(log), key=lambda r: r[1].logMonoTime)   # stable: ties keep their log order
-  events = [e for _, e in raw]
-  CP = CP if CP is not None else car_params_from(events)
+def replay_process(cfg: ProcessConfig, log: Iterable | ReplayLog, CP=None, make=None) -> tuple[list, list]:
+  """Run one process on the logged inputs: (replayed, logged) outputs in order, as (service, bytes, x)
+  where x is the Event, or for replayed outputs the Message holding it (its reader is made only when
+  asked for: identical bytes are never decoded)."""
+  log = log if isinstance(log, ReplayLog) else ReplayLog(log)
+  CP = CP if CP is not None else log.car_params()
   ctx = InMemoryContext()
   step = (make or cfg.make)(CP)
   runner = StepRunner(step, ctx, cfg.name)
   tap = ctx.tap()
   pm = PubMaster(list(cfg.inputs), context=ctx)
-  logged = [r for r in raw if r[1].which() in cfg.outputs]
+  inputs, outputs = set(cfg.inputs), set(cfg.outputs)
+  logged = [(which, data, e) for _, which, data, e in log.entries if which in outputs]
   triggers = set(step.trigger or ())
   replayed = []
 
   def run(t_ns: int, segment: list) -> None:
-    for dat, which in segment:
-      pm.send(which, dat)
-    if {which for _, which in segment} & triggers:
+    triggered = False
+    for x_t, which, data, e in segment:
+      # the logged message as is: its bytes, reader and logMonoTime (not stamped again, not parsed again)
+      pm.send(which, Message(data, e, log_mono_time=x_t))
+      triggered = triggered or which in triggers
+    if triggered:
       runner.run_once(t_ns / 1e9)
-      replayed.extend((m.data, m.event) for svc, m in tap if svc in cfg.outputs)
+      replayed.extend((svc, m.data, m) for svc, m in tap if svc in outputs)
       tap.clear()
 
-  for t_ns, group in groupby(raw, key=lambda r: r[1].logMonoTime):
+  for t_ns, group in groupby(log.entries, key=itemgetter(0)):
     ctx.t_ns = t_ns
     # Inputs published after this process's own output in the same tick (e.g. controlsState, which
     # plannerd reads but controlsd publishes after it) reached it only on its next run: the log order
     # splits the tick into the process's runs.
     segment = []
-    for dat, e in group:
-      which = e.which()
-      if which in cfg.outputs:
+    for x in group:
+      if x[1] in outputs:
         run(t_ns, segment)
         segment = []
-      elif which in cfg.inputs:
-        segment.append((dat, which))
+      elif x[1] in inputs:
+        segment.append(x)
     run(t_ns, segment)
   return replayed, logged
 
 
-def check_process(name: str, log: Iterable, make=None) -> ReplayResult:
-  """Replay `name` on a log (Events or raw bytes) and compare its outputs with the logged ones."""
+def check_process(name: str, log: Iterable | ReplayLog, make=None) -> ReplayResult:
+  """Replay `name` on a log (Events, raw bytes, or a ReplayLog to check several processes on one
+  parse) and compare its outputs with the logged ones."""
   cfg = CONFIGS[name]
   replayed, logged = replay_process(cfg, log, make=make)
   res = ReplayResult(name)
-  for svc in cfg.outputs:
-    a = [r for r in logged if r[1].which() == svc]
-    b = [r for r in replayed if r[1].which() == svc]
+  by_service: dict[str, tuple[list, list]] = {svc: ([], []) for svc in cfg.outputs}
+  for i, outs in enumerate((logged, replayed)):
+    for svc, data, e in outs:
+      by_service[svc][i].append((data, e))
+  for svc, (a, b) in by_service.items():
     if len(a) != len(b):
       res.count_mismatch[svc] = (len(a), len(b))
     for i, ((da, x), (db, y)) in enumerate(zip(a, b)):
       res.compared += 1
       if da != db:   # identical bytes are identical fields: only differences are walked
+        y = y.event if isinstance(y, Message) else y
         res.diffs += compare_events(x, y, f"{svc}[{i}] t={x.logMonoTime / 1e9:.2f}s")
   return res
