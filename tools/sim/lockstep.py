@@ -24,6 +24,7 @@ from selfdrive.loggerd.logwriter import RouteWriter
 from selfdrive.manager.process_config import TICK_ORDER, process
 from selfdrive.messaging import InMemoryContext, PubMaster
 from selfdrive.messaging.services import SERVICES
+from tools.sim import switches as sim_switches
 from tools.sim.road import Road
 from tools.sim.simulated_civic import ActuatorModel, ButtonPress, RadarModel, VehicleState
 
@@ -38,6 +39,7 @@ class VehicleConfig:
   overrides: dict = field(default_factory=dict)   # CarParams fields by dotted path
   actuator: ActuatorModel = field(default_factory=ActuatorModel)
   radar: RadarModel = field(default_factory=RadarModel)
+  switches: tuple[str, ...] = ()   # tools/sim/switches.py: elements taken out of a side run
 
   def car_params(self):
     return CarInterface.get_params(preset=self.preset, planner=self.planner, overrides=self.overrides)
@@ -54,7 +56,7 @@ class VehicleConfig:
 
 
 TRACE_FIELDS = ("x", "v", "a", "gap", "v_lead", "v_target", "a_target", "v_start", "a_start", "v_pid", "a_pid",
-                "p", "i", "f", "control", "gb", "state", "enabled", "accel_command")
+                "p", "i", "f", "control", "gb", "state", "enabled", "accel_command", "plan_t", "a_min", "a_max")
 
 
 class VehicleStack:
@@ -72,11 +74,15 @@ class VehicleStack:
     self.runners = {}
     for name in dict.fromkeys(TICK_ORDER):
       args, kwargs = extra.get(name, ((CP,), {}))
-      self.runners[name] = StepRunner(process(name).make_step(*args, **kwargs), self.ctx, name)
+      step = process(name).make_step(*args, **kwargs)
+      if name == "plannerd":
+        step = sim_switches.plannerd(step, cfg.switches)
+      self.runners[name] = StepRunner(step, self.ctx, name)
     self.sim_pm = PubMaster(["simState"], context=self.ctx)
     self.writer = RouteWriter(log_root, route or f"vehicle{index}") if log_root is not None else None
     self.trace: dict[str, list] = {k: [] for k in TRACE_FIELDS}
     self._plan = self._ctl = None
+    self._plan_t = np.nan   # s, when the latest plan was made (the SS indices sample the planner steps)
 
   def tick(self, t: float, lead: VehicleState | None, truth: Callable[[], object] | None = None) -> None:
     """One 10 ms step. `lead` is the ground truth ahead (None when the car is a recording); `truth`
@@ -96,7 +102,7 @@ class VehicleStack:
       if self.writer is not None and SERVICES[service].logged:
         self.writer.write(m.data, self.ctx.t_ns)
       if service == "longitudinalPlan":
-        self._plan = m.view(service)
+        self._plan, self._plan_t = m.view(service), m.log_mono_time / 1e9
       elif service == "controlsState":
         self._ctl = m.view(service)
     if lead is None:
@@ -109,12 +115,14 @@ class VehicleStack:
     tr["v_lead"].append(lead.v)
     tr["accel_command"].append(self.car.accel_command)
     for key, src, name in (("v_target", plan, "vTarget"), ("a_target", plan, "aTarget"), ("v_start", plan, "vStart"),
-                           ("a_start", plan, "aStart"), ("v_pid", ctl, "vPid"), ("a_pid", ctl, "aPid"),
+                           ("a_start", plan, "aStart"), ("a_min", plan, "aTargetMin"), ("a_max", plan, "aTargetMax"),
+                           ("v_pid", ctl, "vPid"), ("a_pid", ctl, "aPid"),
                            ("p", ctl, "upAccelCmd"), ("i", ctl, "uiAccelCmd"), ("f", ctl, "ufAccelCmd"),
                            ("control", ctl, "control"), ("gb", ctl, "gb")):
       tr[key].append(getattr(src, name) if src is not None else np.nan)
     tr["state"].append(ctl.longControlState.raw if ctl is not None else 0)
     tr["enabled"].append(bool(ctl.enabled) if ctl is not None else False)
+    tr["plan_t"].append(self._plan_t)
 
   def close(self) -> None:
     if self.writer is not None:
@@ -153,7 +161,10 @@ class Platoon:
       root = (Path(log_root) / f"vehicle{i}") if log_root is not None else None
       self.stacks.append(VehicleStack(i, cfg, car, root, mpc_solver))
 
-  def run(self, progress: Callable[[float], None] | None = None) -> PlatoonResult:
+  def run(self, progress: Callable[[float], None] | None = None,
+          stop: Callable[[Platoon, int], bool] | None = None, stop_check_ticks: int = 100) -> PlatoonResult:
+    """Run for duration_s, or less: `stop(platoon, ticks_done)` is asked every stop_check_ticks ticks
+    (e.g. "has every follower settled?") and ends the run when it says True."""
     n = int(round(self.duration_s / DT_CTRL))
     lead_x, lead_v, lead_a = np.zeros(n), np.zeros(n), np.zeros(n)
     try:
@@ -165,13 +176,18 @@ class Platoon:
         self.road.advance(t)
         if progress is not None and k % 100 == 0:
           progress((k + 1) / n)
+        if stop is not None and (k + 1) % stop_check_ticks == 0 and stop(self, k + 1):
+          n = k + 1
+          lead_x, lead_v, lead_a = lead_x[:n], lead_v[:n], lead_a[:n]
+          break
     finally:
       for s in self.stacks:
         s.close()
     if progress is not None:
       progress(1.0)
     followers = [{k: np.asarray(v) for k, v in s.trace.items()} for s in self.stacks]
-    start = getattr(self.scenario, "t_start", getattr(self.scenario, "t_step", 0.0))
+    phases = getattr(self.scenario, "phases", [])
+    start = phases[0].t_begin_s if phases else 0.0
     return PlatoonResult(np.arange(n) * DT_CTRL, lead_x, lead_v, lead_a, followers, self.configs,
                          [s.writer.root for s in self.stacks if s.writer is not None], float(start),
-                         float(min(self.scenario.disturbance_end, self.duration_s)))
+                         float(min(self.scenario.disturbance_end, n * DT_CTRL)))
