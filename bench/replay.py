@@ -1,5 +1,7 @@
 """Replay benchmark: process replay of card, plannerd and controlsd on a 10-minute simulated drive,
 and export (route -> table) throughput. The drive is made by the lockstep simulator in the same run.
+process_replay_10min_s is wall time, reading the log included; process_replay_10min_cpu_s the same span
+in this process's CPU seconds (what it costs when the machine is shared).
 Last line: one flat JSON object.
 """
 from __future__ import annotations
@@ -26,17 +28,18 @@ def main() -> None:
     Platoon(Sine(v0=25.0, amplitude=3.0, frequency_hz=0.02, t_start=10.0), [VehicleConfig("mpc")], DRIVE_S,
             log_root=Path(d)).run()
     route = Path(d) / "vehicle1" / "vehicle1"
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     raw = list(LogReader(route).raw())
     read_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t1 = time.perf_counter()
     results = [check_process(name, raw) for name in ("card", "plannerd", "controlsd")]
-    replay_s = time.perf_counter() - t0
+    replay_s, cpu_s = time.perf_counter() - t1, time.process_time() - c0
     assert all(r.ok for r in results), [r.report() for r in results]
     t0 = time.perf_counter()
     table = acc_table(LogReader(route))
     export_s = time.perf_counter() - t0
   print(json.dumps({"process_replay_10min_s": round(replay_s + read_s, 2), "log_read_10min_s": round(read_s, 2),
+                    "process_replay_10min_cpu_s": round(cpu_s, 2),
                     "export_rows_per_s": round(len(table["t_s"]) / export_s),
                     "export_rows": len(table["t_s"])}))
 

@@ -1,7 +1,8 @@
 """Lockstep simulator speed, CAN path included (every frame packed, parsed, checked by safety).
 
 One follower and a platoon of five behind the paper's oscillation, linear planner + PI, logs
-written. Last line: one flat JSON object.
+written. Wall-clock speed (the targets) and CPU-time speed (this process's CPU seconds: what the
+code costs when the machine is shared). Last line: one flat JSON object.
 """
 from __future__ import annotations
 
@@ -19,19 +20,22 @@ from tools.sim.scenarios import Oscillation  # noqa: E402
 DURATION_S = 60.0
 
 
-def realtime_x(n_followers: int) -> float:
+def realtime_x(n_followers: int) -> tuple[float, float]:
+  """Simulated seconds per wall second and per CPU second."""
   with tempfile.TemporaryDirectory() as d:
     platoon = Platoon(Oscillation(), [VehicleConfig() for _ in range(n_followers)], DURATION_S, log_root=Path(d))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     platoon.run()
-    return DURATION_S / (time.perf_counter() - t0)
+    return DURATION_S / (time.perf_counter() - t0), DURATION_S / (time.process_time() - c0)
 
 
 def main() -> None:
-  one = realtime_x(1)
-  five = realtime_x(5)
+  one, one_cpu = realtime_x(1)
+  five, five_cpu = realtime_x(5)
   print(json.dumps({"lockstep_one_car_realtime_x": round(one, 2), "lockstep_platoon5_realtime_x": round(five, 2),
-                    "tick_one_car_us": round(1e6 * 0.01 / one, 1)}))
+                    "tick_one_car_us": round(1e6 * 0.01 / one, 1), "lockstep_one_car_cpu_realtime_x": round(one_cpu, 2),
+                    "lockstep_platoon5_cpu_realtime_x": round(five_cpu, 2),
+                    "tick_one_car_cpu_us": round(1e6 * 0.01 / one_cpu, 1)}))
 
 
 if __name__ == "__main__":
