@@ -75,6 +75,11 @@ class PandaBase:
   def __init__(self, clock: Callable[[], float], forwarding: bool = False):
     self.core = PandaCore(clock, forwarding)
     self.clock = clock
+    self.rx_first_timestamp: float | None = None   # see Panda.can_recv
+
+  def rx_fds(self) -> list[int]:
+    """File descriptors that become readable when a frame arrives (none: poll can_recv on a clock)."""
+    return []
 
   def set_safety_mode(self, mode: SafetyMode | int | str, param: int = 0) -> None:
     self.core.set_safety_mode(mode, param)
@@ -146,6 +151,7 @@ class Panda(PandaBase):
     """Everything received since the last call (non-blocking), with panda bus numbers; frames to
     forward go out on the other half of the harness at once."""
     frames = []
+    first = None
     for num, bus in self.buses.items():
       for _ in range(MAX_RECV_PER_CALL):
         try:
@@ -159,11 +165,24 @@ class Panda(PandaBase):
           self.core.bus_errors += 1
           continue
         frames.append((msg.arbitration_id, bytes(msg.data), num))
+        if msg.timestamp and (first is None or msg.timestamp < first):
+          first = msg.timestamp
+    # the kernel's receive time (time.time() clock) of the earliest frame of this call, None without one
+    self.rx_first_timestamp = first
     out = self.core.filter_rx(frames)
     self._send(self.core.forward(out), echo=False)
     self.core.tick()
     echo, self._echo = self._echo, []
     return out + echo
+
+  def rx_fds(self) -> list[int]:
+    fds = []
+    for port in self.buses.values():
+      try:
+        fds.append(port.bus.fileno())
+      except NotImplementedError:   # e.g. python-can's virtual bus: pandad polls it on its clock
+        return []
+    return fds
 
   def close(self) -> None:
     for bus in self.buses.values():

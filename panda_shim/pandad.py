@@ -19,8 +19,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import select
 import sys
 import time
+from bisect import bisect_left
 from collections import deque
 
 from panda_shim.safety import SafetyMode, is_car_safety_mode, parse_safety_mode
@@ -31,6 +34,48 @@ PLAN_TIMEOUT_S = 0.08       # 1.6 plan periods: a dead plannerd stops output wit
 CAN_SILENT_S = 0.05         # no frame from the car for this long: `can` goes invalid (the car is silent)
 PANDA_STATES_PERIOD = 10    # steps -> 10 Hz
 ELM327_PARAM_NO_MULTIPLEXING = 1
+# Real time (run_pandad): a `can` batch goes out when the car's frames arrive, not at pandad's own tick
+# (which waited 0-10 ms for its phase). Once a car frame wakes it, pandad takes the rest of the car's
+# burst: frames until none came for RX_QUIET_S, at most RX_GATHER_S. Batches are at least RX_MIN_GAP
+# periods apart (a car whose ECUs send out of phase must not wake card more often than ~100 Hz); with no
+# frame for RX_DEADLINE periods it publishes anyway (the car went quiet: `can` goes on, invalid after
+# CAN_SILENT_S).
+RX_QUIET_S = 0.0002
+RX_GATHER_S = 0.001
+RX_MIN_GAP = 0.8
+RX_DEADLINE = 1.5
+
+
+class CanToCan:
+  """The CAN-in -> CAN-out latency of real time: from the kernel's receive time of the earliest car
+  frame of the `can` batch a command was computed from to pandad handing the command's frames to the bus.
+  The batch is found by logMonoTime down the chain sendcan <- carControl <- carState <- can: each
+  stage computes from the latest input published before its own output (card's carState from the
+  batch, controlsd's carControl from the carState, card's sendcan from the carControl), so nothing is
+  assumed about how fast the chain is."""
+
+  def __init__(self, keep: int = 64):
+    self.batches: deque[tuple[int, float]] = deque(maxlen=keep)   # (can published, ns; car frame arrival, s)
+    self.states: deque[int] = deque(maxlen=keep)     # carState logMonoTime, ns
+    self.controls: deque[int] = deque(maxlen=keep)   # carControl logMonoTime, ns
+
+  def note(self, sm) -> None:
+    self.states.extend(m.log_mono_time for m in sm.msgs["carState"])
+    self.controls.extend(m.log_mono_time for m in sm.msgs["carControl"])
+
+  @staticmethod
+  def _latest_before(times, t_ns: int | None) -> int | None:
+    """The index of the latest time before t_ns (None: none, or t_ns is None)."""
+    i = bisect_left(times, t_ns) if t_ns is not None else 0
+    return i - 1 if i > 0 else None
+
+  def origin(self, sendcan_ns: int) -> float | None:
+    """The arrival time (monotonic s) of the car frames `sendcan_ns`'s command came from; None when
+    the chain is not (or no longer) known."""
+    k = self._latest_before(self.controls, sendcan_ns)
+    c = self._latest_before(self.states, self.controls[k] if k is not None else None)
+    b = self._latest_before([p for p, _ in self.batches], self.states[c] if c is not None else None)
+    return self.batches[b][1] if b is not None else None
 
 
 class Pandad:
@@ -46,7 +91,6 @@ class Pandad:
     self.arm_error = ""
     self.car_params_tried = 0
     self.no_output_reason = "starting"
-    self.last_can_t: float | None = None
     self.last_car_frame_t: float | None = None
     self.can_to_can_ms: deque[float] = deque(maxlen=2000)
     self.forwarded = 0
@@ -64,15 +108,18 @@ class Pandad:
       return "plan_stale"
     return ""
 
-  def forward(self, sm, t: float, now: float | None = None) -> None:
-    """Send the received sendcan through the safety model; in a car mode only while the host is healthy."""
+  def forward(self, sm, t: float, latency: CanToCan | None = None) -> None:
+    """Send the received sendcan through the safety model; in a car mode only while the host is healthy.
+    With `latency` (real time), each command's CAN-in -> CAN-out time is recorded."""
     if not sm.msgs["sendcan"] or (self.car_mode and self._host_ok(sm, t)):
       return   # a dead controlsd or plannerd: nothing goes out, heartbeat or not
     for m in sm.msgs["sendcan"]:
       frames = can_capnp_to_list(m, "sendcan")
       self.forwarded += self.panda.can_send_many(frames)
-      if now is not None and self.last_can_t is not None and self.car_mode:
-        self.can_to_can_ms.append((now - self.last_can_t) * 1000.0)
+      if latency is not None and self.car_mode:
+        origin = latency.origin(m.log_mono_time)
+        if origin is not None:
+          self.can_to_can_ms.append((time.monotonic() - origin) * 1000.0)
 
   def step(self, sm, t: float) -> list[tuple[str, object]]:
     self.forward(sm, t)
@@ -100,12 +147,14 @@ class Pandad:
       # "not engaged" heartbeats, which allow nothing; the panda must not fall SILENT before it is armed
       self.panda.send_heartbeat(False)
 
-  def rx_step(self, sm, t: float, now: float | None = None) -> list[tuple[str, object]]:
-    """The 10 ms part: arm the car's mode, heartbeat, publish what the car sent, pandaStates."""
+  def rx_step(self, sm, t: float, frames: list | None = None) -> list[tuple[str, object]]:
+    """The 10 ms part: arm the car's mode, heartbeat, publish what the car sent (`frames`: already
+    read with can_recv; None: read now), pandaStates."""
     self._arm(sm)
     host_problem = self._host_ok(sm, t)
     self._heartbeat(sm, host_problem)
-    frames = self.panda.can_recv()
+    if frames is None:
+      frames = self.panda.can_recv()
     for _, _, bus in frames:
       if bus < 128:   # a frame from the car, not an echo of ours
         self.last_car_frame_t = t
@@ -114,7 +163,6 @@ class Pandad:
     # pandad is the first to know the car went quiet: say so at once, before the parser's timeouts
     can_msg.valid = self.last_car_frame_t is not None and t - self.last_car_frame_t <= CAN_SILENT_S
     out = [("can", can_msg)]
-    self.last_can_t = now
 
     core = self.panda.core   # the reason every step, the whole health only for pandaStates (10 Hz)
     if core.safety.relay_malfunction:
@@ -149,32 +197,67 @@ class Pandad:
 
 
 def run_pandad(step: Pandad) -> int:
-  """Real time: `can` every 10 ms; a sendcan is forwarded the moment it arrives (low CAN-in ->
-  CAN-out latency), not at the next tick. A stop request (SIGTERM, SIGINT, the manager gone) ends the
-  loop before anything else is sent."""
+  """Real time: a sendcan is forwarded the moment it arrives; a `can` batch is published as soon as the
+  car's burst is in (RX_QUIET_S without a frame), else every RX_DEADLINE periods; on a
+  bus that cannot be polled (python-can's virtual), every period. A stop request (SIGTERM, SIGINT, the
+  manager gone) ends the loop before anything else is sent."""
+  import zmq
+
   from selfdrive.common.daemon import StopFlag
-  from selfdrive.common.realtime import Ratekeeper, timing_message
+  from selfdrive.common.realtime import Ratekeeper, config_realtime_process, timing_message
   from selfdrive.messaging import PubMaster, SubMaster
   stop = StopFlag()
-  sm = SubMaster(list(step.subscribes), poll=["sendcan"])
+  print(f"pandad: {config_realtime_process('pandad')}", file=sys.stderr)
+  # carState and carControl only for the latency's chain (CanToCan), not for the step
+  sm = SubMaster(list(step.subscribes) + ["carState", "carControl"], poll=["sendcan"])
   pm = PubMaster(list(step.publishes))
   timing = PubMaster(["processTiming"], name="pandad")
+  latency = CanToCan()
+  fds = step.panda.rx_fds()
+  poller = zmq.Poller()
+  poller.register(sm.sock["sendcan"].sock, zmq.POLLIN)
+  for fd in fds:
+    poller.register(fd, zmq.POLLIN)
   period = 1.0 / step.rate_hz
-  next_tick = time.monotonic()
+  deadline = (RX_DEADLINE if fds else 1.0) * period
   rk, last_report = Ratekeeper(step.rate_hz), 0.0
+  last_rx = time.monotonic()
+  pending: list = []
+  first_seen = first_arrival = None   # when pandad saw the batch's first car frame; its kernel receive time
   while not stop.requested:
-    sm.update(int(max(0.0, next_tick - time.monotonic()) * 1000))
+    # a burst taken: publish once the minimum gap has passed; none yet: at the deadline
+    wake_at = last_rx + (RX_MIN_GAP * period if first_seen is not None else deadline)
+    # whole milliseconds, rounded up: zmq would round 0.9 ms down to a busy poll
+    events = dict(poller.poll(math.ceil(max(0.0, wake_at - time.monotonic()) * 1000.0)))
     if stop.requested:
       break
+    sm.update(0)
+    latency.note(sm)
+    step.forward(sm, time.monotonic(), latency)
+    if fds and any(fd in events for fd in fds):
+      got = step.panda.can_recv()
+      pending += got
+      if first_seen is None and any(bus < 128 for _, _, bus in got):
+        first_seen, stamp = time.monotonic(), step.panda.rx_first_timestamp
+        # the kernel's receive time, moved from the wall clock to the monotonic one
+        first_arrival = first_seen - max(0.0, time.time() - stamp) if stamp else first_seen
+        # the rest of the burst (select: sub-millisecond waits, which zmq's poll rounds to whole ms)
+        while time.monotonic() - first_seen < RX_GATHER_S and select.select(fds, [], [], RX_QUIET_S)[0]:
+          pending += step.panda.can_recv()
+        wake_at = max(time.monotonic(), last_rx + RX_MIN_GAP * period)
     now = time.monotonic()
-    step.forward(sm, now, now)
-    if now < next_tick:
+    if now < wake_at:
       continue
-    next_tick = max(next_tick + period, now - period)
+    last_rx = now
     rk.mark(now)
     sm.msgs["sendcan"] = []
-    for service, msg in step.rx_step(sm, now, time.monotonic()):
+    frames = pending + step.panda.can_recv() if fds else None
+    pending = []
+    for service, msg in step.rx_step(sm, now, frames):
+      if service == "can":
+        latency.batches.append((time.monotonic_ns(), first_arrival if first_arrival is not None else now))
       pm.send(service, msg)
+    first_seen = first_arrival = None
     if now - last_report >= 1.0 and rk.periods:
       last_report = now
       timing.send("processTiming", timing_message("pandad", rk))

@@ -16,7 +16,7 @@ import sys
 from collections.abc import Sequence
 from typing import Protocol
 
-from selfdrive.common.realtime import Ratekeeper, timing_message
+from selfdrive.common.realtime import Ratekeeper, config_realtime_process, timing_message
 from selfdrive.messaging import Context, PubMaster, SubMaster
 
 
@@ -78,6 +78,7 @@ def run_daemon(step: Step, context: Context | None = None, name: str | None = No
   """Run `step` in real time until SIGINT/SIGTERM; reports its timing on processTiming at 1 Hz."""
   stop = StopFlag()
   runner = StepRunner(step, context, name)
+  print(f"{runner.name}: {config_realtime_process(runner.name)}", file=sys.stderr)
   timing = PubMaster(["processTiming"], context=runner.context, name=runner.name)
   rk = Ratekeeper(step.rate_hz)
   last_report = 0.0

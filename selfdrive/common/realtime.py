@@ -1,11 +1,42 @@
 """Loop timing for real-time daemons (openpilot's common/realtime.py)."""
 from __future__ import annotations
 
+import gc
+import os
 import time
 from collections import deque
 
 DT_CTRL = 0.01   # s, 100 Hz control clock
 DT_PLAN = 0.05   # s, 20 Hz planner / radar clock
+
+# SCHED_FIFO priorities of the real-time processes (openpilot's Priority: CTRL_HIGH 53 for card and
+# controlsd, CTRL_LOW 51 for the 20 Hz planner and radar; pandad above them, the simulated car, whose
+# clock every 10 ms batch follows, above all). Measured on the 2-core machine shared with other jobs (load
+# 4-10): time.sleep(2 ms) overshoots p99 3.9 ms as SCHED_OTHER, 0.03 ms as SCHED_FIFO.
+REALTIME_PRIORITY = {"simcar": 55, "pandad": 54, "card": 53, "controlsd": 53, "plannerd": 51, "radard": 51}
+REALTIME_ENV = "LONGPILOT_REALTIME"   # "0": stay SCHED_OTHER (e.g. on a machine whose RT budget is taken)
+
+
+def config_realtime_process(name: str) -> str:
+  """Run this process SCHED_FIFO at its REALTIME_PRIORITY where the machine permits it (openpilot's
+  config_realtime_process); what was allowed, for the log. Safe on any machine: refused, the process
+  stays SCHED_OTHER (the kernel's RT throttling still leaves 5% of each second to the rest). Call it
+  once set up: everything allocated so far is moved out of the cyclic GC's reach (gc.freeze), so a
+  collection in the loop walks only what the loop made, not the modules and solvers."""
+  gc.freeze()
+  priority = REALTIME_PRIORITY.get(name)
+  if priority is None:
+    return "SCHED_OTHER (not a real-time process)"
+  setting = os.environ.get(REALTIME_ENV, "1")
+  if setting not in ("0", "1"):
+    return f"SCHED_OTHER ({REALTIME_ENV}={setting!r}: expected 0 or 1)"
+  if setting == "0":
+    return f"SCHED_OTHER ({REALTIME_ENV}=0)"
+  try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+  except (OSError, AttributeError) as e:   # EPERM without CAP_SYS_NICE / RLIMIT_RTPRIO; not Linux
+    return f"SCHED_OTHER (SCHED_FIFO refused: {getattr(e, 'strerror', None) or e})"
+  return f"SCHED_FIFO {priority}"
 
 
 class Ratekeeper:

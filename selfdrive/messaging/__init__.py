@@ -185,6 +185,7 @@ class SubMaster:
     self.msgs: dict[str, list[Message]] = {s: [] for s in self.services}  # every message of the last update
     self._recv_times: dict[str, list[float]] = {s: [] for s in self.services}
     self._check_time: float | None = None   # the last update's time: alive / freq_ok are as of then
+    self._updated_last: list[str] = []        # the services the last update took messages of
     self._default = {s: Message(b"", new_message(s).as_reader()).view(s) for s in self.services}
 
   def __getitem__(self, service: str):
@@ -195,19 +196,24 @@ class SubMaster:
   def update(self, timeout_ms: int = 100) -> None:
     """Wait up to timeout_ms for a message (on `poll` services, or any), then take all pending."""
     self.context.wait(self._wait_on, timeout_ms)
-    self.update_msgs(self.context.now_ns() / 1e9, {s: sock.recv_all() for s, sock in self._socks})
+    self.update_msgs(self.context.now_ns() / 1e9, {s: r for s, sock in self._socks if (r := sock.recv_all())})
 
   def update_msgs(self, cur_time: float, msgs: dict[str, list[Message]]) -> None:
+    """Take `msgs` (service -> what arrived since the last update; services without any may be left out)."""
     self.frame += 1
     self._check_time = cur_time
-    updated = self.updated
-    for s in self.services:
-      received = msgs.get(s)
-      if not received:
-        self.msgs[s] = []
-        updated[s] = False
+    updated, last_msgs = self.updated, self.msgs
+    # only what the last update set is cleared: most services get nothing in most updates (lockstep
+    # runs every step class every tick; plannerd's inputs change at 100 Hz, it runs at 20)
+    for s in self._updated_last:
+      last_msgs[s] = []
+      updated[s] = False
+    self._updated_last = now_updated = []
+    for s, received in msgs.items():
+      if not received or s not in updated:
         continue
-      self.msgs[s] = received
+      now_updated.append(s)
+      last_msgs[s] = received
       updated[s] = True
       last = received[-1]
       self.raw[s] = last

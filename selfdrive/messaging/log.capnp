@@ -222,7 +222,7 @@ struct PandaState {
   noOutputReason @9 :Text;
   gasPressed @10 :Bool;
   brakePressed @11 :Bool;
-  canToCanP50Ms @12 :Float32;   # a `can` batch published -> the ACC_CONTROL it caused sent
+  canToCanP50Ms @12 :Float32;   # ms, the car frames a command came from received -> it sent (pandad.CanToCan)
   canToCanP99Ms @13 :Float32;
   safetyParam @14 :UInt16;
   safetyRxChecksInvalid @15 :Bool;  # a required message lags or is invalid (the 1 Hz safety tick)

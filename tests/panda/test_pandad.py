@@ -112,3 +112,55 @@ def test_can_invalid_50ms_after_the_car_goes_silent():
   assert r.sm.valid["can"]
   r.run(2, car=False)
   assert not r.sm.valid["can"]
+
+
+def test_can_to_can_follows_the_chain_back_to_the_batch_the_command_came_from():
+  """sendcan <- carControl <- carState <- can, by logMonoTime: a command computed from an older batch
+  (the chain slower than a batch period) is timed from that batch's frames, not from the newest batch."""
+  from panda_shim.pandad import CanToCan
+  ctx = InMemoryContext()
+  pm = PubMaster(["carState", "carControl"], context=ctx)
+  sm = SubMaster(["carState", "carControl"], context=ctx)
+  lat = CanToCan()
+  assert lat.origin(5_000_000) is None   # nothing known yet: no sample rather than a guess
+
+  def at(t_ms, service=None):
+    ctx.t_ns = int(t_ms * 1e6)
+    if service is not None:
+      pm.send(service, new_message(service))
+      sm.update(0)
+      lat.note(sm)
+
+  lat.batches.append((int(10e6), 0.0095))   # batch 1 published at 10 ms, its first car frame in at 9.5 ms
+  at(11, "carState")
+  lat.batches.append((int(20e6), 0.0195))   # batch 2 before controlsd answers batch 1's carState
+  at(22, "carControl")                      # computed from the carState of batch 1
+  assert lat.origin(int(23e6)) == 0.0095
+  at(24, "carState")                        # batch 2's carState, then its carControl
+  at(25, "carControl")
+  assert lat.origin(int(26e6)) == 0.0195
+  assert lat.origin(int(10e6)) is None       # before any carControl
+
+
+def test_realtime_priority_is_what_the_machine_allows(py_env):
+  """SCHED_FIFO where permitted, said in one line; LONGPILOT_REALTIME=0 keeps SCHED_OTHER; a bad value
+  is named and changes nothing. Run in a child: the test process itself must stay SCHED_OTHER."""
+  import subprocess
+  import sys
+  code = ("import os; from selfdrive.common.realtime import config_realtime_process as c; "
+          "print(c('controlsd'), os.sched_getscheduler(0) == os.SCHED_FIFO, c('loggerd'))")
+
+  def run(value):
+    env = dict(py_env, LONGPILOT_REALTIME=value) if value is not None else py_env
+    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                          check=True).stdout.strip()
+
+  out = run(None)
+  probe = "import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))"   # may this machine?
+  if subprocess.run([sys.executable, "-c", probe], capture_output=True).returncode == 0:
+    assert out == "SCHED_FIFO 53 True SCHED_OTHER (not a real-time process)"
+  else:
+    assert out.startswith("SCHED_OTHER (SCHED_FIFO refused: ") and " False " in out
+  assert run("0") == "SCHED_OTHER (LONGPILOT_REALTIME=0) False SCHED_OTHER (not a real-time process)"
+  assert run("yes") == ("SCHED_OTHER (LONGPILOT_REALTIME='yes': expected 0 or 1) False "
+                        "SCHED_OTHER (not a real-time process)")

@@ -9,13 +9,14 @@ the CAN, corrupt checksums or skip counters on the car's ENGINE_DATA after a giv
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 from opendbc.can.checksums import honda_checksum
 from panda_shim.can_config import add_can_args, buses_from_args
 from panda_shim.panda import CanPort
 from selfdrive.common.daemon import StopFlag
-from selfdrive.common.realtime import DT_CTRL, Ratekeeper
+from selfdrive.common.realtime import DT_CTRL, Ratekeeper, config_realtime_process
 from selfdrive.messaging import PubMaster
 from tools.sim.lockstep import VehicleConfig
 from tools.sim.road import Road
@@ -67,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
   ports = {bus: CanPort.from_config(cfg) for bus, cfg in buses.items()}
   pm = PubMaster(["simState"])
   stop = StopFlag()
+  print(f"simcar: {config_realtime_process('simcar')}", file=sys.stderr)   # its clock paces every batch
   rk = Ratekeeper(1.0 / DT_CTRL)
   t0 = time.monotonic()
   k = 0
