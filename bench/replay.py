@@ -16,7 +16,7 @@ sys.path[0] = str(Path(__file__).resolve().parents[1])  # not bench/: bench/can.
 
 from tools.lib.logreader import LogReader  # noqa: E402
 from tools.replay.export import acc_table  # noqa: E402
-from tools.replay.process_replay import check_process  # noqa: E402
+from tools.replay.process_replay import ReplayLog, check_process  # noqa: E402
 from tools.sim.lockstep import Platoon, VehicleConfig  # noqa: E402
 from tools.sim.scenarios import Sine  # noqa: E402
 
@@ -29,10 +29,10 @@ def main() -> None:
             log_root=Path(d)).run()
     route = Path(d) / "vehicle1" / "vehicle1"
     t0, c0 = time.perf_counter(), time.process_time()
-    raw = list(LogReader(route).raw())
+    log = ReplayLog(LogReader(route).raw())   # read and parsed once for the three, as `replay process` does
     read_s = time.perf_counter() - t0
     t1 = time.perf_counter()
-    results = [check_process(name, raw) for name in ("card", "plannerd", "controlsd")]
+    results = [check_process(name, log) for name in ("card", "plannerd", "controlsd")]
     replay_s, cpu_s = time.perf_counter() - t1, time.process_time() - c0
     assert all(r.ok for r in results), [r.report() for r in results]
     t0 = time.perf_counter()

@@ -57,6 +57,11 @@ class VehicleConfig:
 
 TRACE_FIELDS = ("x", "v", "a", "gap", "v_lead", "v_target", "a_target", "v_start", "a_start", "v_pid", "a_pid",
                 "p", "i", "f", "control", "gb", "state", "enabled", "accel_command", "plan_t", "a_min", "a_max")
+# trace field <- longitudinalPlan / controlsState field, read once per message (not once per tick)
+PLAN_TRACE = (("v_target", "vTarget"), ("a_target", "aTarget"), ("v_start", "vStart"), ("a_start", "aStart"),
+              ("a_min", "aTargetMin"), ("a_max", "aTargetMax"))
+CONTROLS_TRACE = (("v_pid", "vPid"), ("a_pid", "aPid"), ("p", "upAccelCmd"), ("i", "uiAccelCmd"),
+                  ("f", "ufAccelCmd"), ("control", "control"), ("gb", "gb"))
 
 
 class VehicleStack:
@@ -81,8 +86,11 @@ class VehicleStack:
     self.sim_pm = PubMaster(["simState"], context=self.ctx)
     self.writer = RouteWriter(log_root, route or f"vehicle{index}") if log_root is not None else None
     self.trace: dict[str, list] = {k: [] for k in TRACE_FIELDS}
-    self._plan = self._ctl = None
-    self._plan_t = np.nan   # s, when the latest plan was made (the SS indices sample the planner steps)
+    # the latest plan's and controlsState's trace values (NaN / off before the first), and their lists
+    self._plan_values: tuple = (np.nan,) * len(PLAN_TRACE) + (np.nan,)   # ... + plan_t: when it was made (s)
+    self._ctl_values: tuple = (np.nan,) * len(CONTROLS_TRACE) + (0, False)   # ... + state, enabled
+    self._plan_lists = [self.trace[k] for k, _ in PLAN_TRACE] + [self.trace["plan_t"]]
+    self._ctl_lists = [self.trace[k] for k, _ in CONTROLS_TRACE] + [self.trace["state"], self.trace["enabled"]]
 
   def tick(self, t: float, lead: VehicleState | None, truth: Callable[[], object] | None = None) -> None:
     """One 10 ms step. `lead` is the ground truth ahead (None when the car is a recording); `truth`
@@ -102,27 +110,25 @@ class VehicleStack:
       if self.writer is not None and SERVICES[service].logged:
         self.writer.write(m.data, self.ctx.t_ns)
       if service == "longitudinalPlan":
-        self._plan, self._plan_t = m.view(service), m.log_mono_time / 1e9
+        plan = m.view(service)
+        self._plan_values = tuple(getattr(plan, name) for _, name in PLAN_TRACE) + (m.log_mono_time / 1e9,)
       elif service == "controlsState":
-        self._ctl = m.view(service)
+        ctl = m.view(service)
+        self._ctl_values = tuple(getattr(ctl, name) for _, name in CONTROLS_TRACE) + \
+            (ctl.longControlState.raw, bool(ctl.enabled))
     if lead is None:
       return
-    tr, car, plan, ctl = self.trace, self.car.state, self._plan, self._ctl
+    tr, car = self.trace, self.car.state
     tr["x"].append(car.x)
     tr["v"].append(car.v)
     tr["a"].append(car.a)
     tr["gap"].append(lead.x - lead.length - car.x)
     tr["v_lead"].append(lead.v)
     tr["accel_command"].append(self.car.accel_command)
-    for key, src, name in (("v_target", plan, "vTarget"), ("a_target", plan, "aTarget"), ("v_start", plan, "vStart"),
-                           ("a_start", plan, "aStart"), ("a_min", plan, "aTargetMin"), ("a_max", plan, "aTargetMax"),
-                           ("v_pid", ctl, "vPid"), ("a_pid", ctl, "aPid"),
-                           ("p", ctl, "upAccelCmd"), ("i", ctl, "uiAccelCmd"), ("f", ctl, "ufAccelCmd"),
-                           ("control", ctl, "control"), ("gb", ctl, "gb")):
-      tr[key].append(getattr(src, name) if src is not None else np.nan)
-    tr["state"].append(ctl.longControlState.raw if ctl is not None else 0)
-    tr["enabled"].append(bool(ctl.enabled) if ctl is not None else False)
-    tr["plan_t"].append(self._plan_t)
+    for lst, value in zip(self._plan_lists, self._plan_values):
+      lst.append(value)
+    for lst, value in zip(self._ctl_lists, self._ctl_values):
+      lst.append(value)
 
   def close(self) -> None:
     if self.writer is not None:
