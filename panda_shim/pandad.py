@@ -207,6 +207,7 @@ def run_pandad(step: Pandad) -> int:
   from selfdrive.common.realtime import Ratekeeper, config_realtime_process, timing_message
   from selfdrive.messaging import PubMaster, SubMaster
   stop = StopFlag()
+  # before any socket: ZMQ's I/O thread, which moves every message, inherits the policy when it starts
   print(f"pandad: {config_realtime_process('pandad')}", file=sys.stderr)
   # carState and carControl only for the latency's chain (CanToCan), not for the step
   sm = SubMaster(list(step.subscribes) + ["carState", "carControl"], poll=["sendcan"])

@@ -77,8 +77,10 @@ class StopFlag:
 def run_daemon(step: Step, context: Context | None = None, name: str | None = None) -> int:
   """Run `step` in real time until SIGINT/SIGTERM; reports its timing on processTiming at 1 Hz."""
   stop = StopFlag()
+  name = name or type(step).__name__.lower()
+  # before any socket: ZMQ's I/O thread, which moves every message, inherits the policy when it starts
+  print(f"{name}: {config_realtime_process(name)}", file=sys.stderr)
   runner = StepRunner(step, context, name)
-  print(f"{runner.name}: {config_realtime_process(runner.name)}", file=sys.stderr)
   timing = PubMaster(["processTiming"], context=runner.context, name=runner.name)
   rk = Ratekeeper(step.rate_hz)
   last_report = 0.0

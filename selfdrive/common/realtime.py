@@ -21,8 +21,10 @@ def config_realtime_process(name: str) -> str:
   """Run this process SCHED_FIFO at its REALTIME_PRIORITY where the machine permits it (openpilot's
   config_realtime_process); what was allowed, for the log. Safe on any machine: refused, the process
   stays SCHED_OTHER (the kernel's RT throttling still leaves 5% of each second to the rest). Call it
-  once set up: everything allocated so far is moved out of the cyclic GC's reach (gc.freeze), so a
-  collection in the loop walks only what the loop made, not the modules and solvers."""
+  once the step is built but before the first socket: threads inherit the policy when they start (ZMQ's
+  I/O thread, left SCHED_OTHER, delayed messages by 2-4 ms under load), and everything allocated so far
+  is moved out of the cyclic GC's reach (gc.freeze), so a collection in the loop walks only what the
+  loop made, not the modules and solvers."""
   gc.freeze()
   priority = REALTIME_PRIORITY.get(name)
   if priority is None:

@@ -65,10 +65,10 @@ def main(argv: list[str] | None = None) -> int:
     buses = buses_from_args(a)
   except ValueError as e:
     p.error(str(e))
+  print(f"simcar: {config_realtime_process('simcar')}", file=sys.stderr)   # its clock paces every batch
   ports = {bus: CanPort.from_config(cfg) for bus, cfg in buses.items()}
   pm = PubMaster(["simState"])
   stop = StopFlag()
-  print(f"simcar: {config_realtime_process('simcar')}", file=sys.stderr)   # its clock paces every batch
   rk = Ratekeeper(1.0 / DT_CTRL)
   t0 = time.monotonic()
   k = 0
