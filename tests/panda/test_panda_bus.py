@@ -119,6 +119,39 @@ def test_udp_multicast_port_drops_own_frames(mcast_channels):
       p.shutdown()
 
 
+def test_udp_multicast_panda_is_pollable_and_stamps_the_kernel_receive_time(mcast_channels):
+  """pandad's real-time loop waits on the CAN sockets and times can-to-can from the kernel's receive stamp
+  of a batch's earliest car frame (time.time() clock): the stamp lies between the send and the read, and
+  is the earliest frame's, not the read's; the virtual bus cannot be polled (pandad keeps its clock)."""
+  import select
+  panda = Panda(buses={b: {"interface": "udp_multicast", "channel": ch} for b, ch in mcast_channels.items()})
+  car = {b: CanPort("udp_multicast", mcast_channels[b]) for b in (0, 1)}
+  try:
+    fds = panda.rx_fds()
+    assert len(fds) == 3 and select.select(fds, [], [], 0)[0] == []
+    time.sleep(0.1)
+    before = time.time()
+    car[1].send(0x158, bytes(8))
+    assert select.select(fds, [], [], 1.0)[0], "a frame wakes a poll on the ports"
+    time.sleep(0.05)
+    car[0].send(0x500, bytes(8))   # 50 ms later, on another bus
+    time.sleep(0.05)
+    frames = panda.can_recv()
+    after = time.time()
+    assert sorted((a, b) for a, _, b in frames) == [(0x158, 1), (0x500, 0)]
+    assert before <= panda.rx_first_timestamp < after - 0.04   # the first frame's stamp, not the second's
+    assert panda.can_recv() == [] and panda.rx_first_timestamp is None
+  finally:
+    panda.close()
+    for port in car.values():
+      port.shutdown()
+  virtual = Panda("virtual", _virtual_channels())
+  try:
+    assert virtual.rx_fds() == []
+  finally:
+    virtual.close()
+
+
 def test_pandad_process_over_udp_multicast(py_env, mcast_channels):
   pandad_roundtrip("udp_multicast", mcast_channels, py_env)
 
