@@ -91,11 +91,10 @@ def cmd_fit(a) -> int:
 
 
 def cmd_process(a) -> int:
-  from tools.replay.process_replay import CONFIGS, ReplayLog, check_process
+  from tools.replay.process_replay import CONFIGS, ReplayLog, check_processes
   events = ReplayLog(LogReader(a.route).raw())   # parsed once for every process checked
   ok = True
-  for name in a.process or list(CONFIGS):
-    res = check_process(name, events)
+  for res in check_processes(a.process or list(CONFIGS), events):
     print(res.report())
     ok &= res.ok
   return 0 if ok else 1
