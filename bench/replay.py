@@ -1,14 +1,12 @@
 """Replay benchmark: process replay of card, plannerd and controlsd on a 10-minute simulated drive,
 and export (route -> table) throughput. The drive is made by the lockstep simulator in the same run.
-process_replay_10min_s is wall time, reading the log included, the three replays in parallel workers
-(check_processes); process_replay_10min_cpu_s the same span in CPU seconds of this process and its
-workers (what it costs when the machine is shared).
+process_replay_10min_s is wall time, reading the log included; process_replay_10min_cpu_s the same span
+in this process's CPU seconds (what it costs when the machine is shared).
 Last line: one flat JSON object.
 """
 from __future__ import annotations
 
 import json
-import resource
 import sys
 import tempfile
 import time
@@ -18,7 +16,7 @@ sys.path[0] = str(Path(__file__).resolve().parents[1])  # not bench/: bench/can.
 
 from tools.lib.logreader import LogReader  # noqa: E402
 from tools.replay.export import acc_table  # noqa: E402
-from tools.replay.process_replay import ReplayLog, check_processes  # noqa: E402
+from tools.replay.process_replay import ReplayLog, check_process  # noqa: E402
 from tools.sim.lockstep import Platoon, VehicleConfig  # noqa: E402
 from tools.sim.scenarios import Sine  # noqa: E402
 
@@ -34,9 +32,8 @@ def main() -> None:
     log = ReplayLog(LogReader(route).raw())   # read and parsed once for the three, as `replay process` does
     read_s = time.perf_counter() - t0
     t1 = time.perf_counter()
-    results = check_processes(("card", "controlsd", "plannerd"), log)   # in parallel, the longest first
-    replay_s = time.perf_counter() - t1
-    cpu_s = time.process_time() - c0 + sum(resource.getrusage(resource.RUSAGE_CHILDREN)[:2])   # + the workers
+    results = [check_process(name, log) for name in ("card", "plannerd", "controlsd")]
+    replay_s, cpu_s = time.perf_counter() - t1, time.process_time() - c0
     assert all(r.ok for r in results), [r.report() for r in results]
     t0 = time.perf_counter()
     table = acc_table(LogReader(route))

@@ -19,7 +19,7 @@ from tools.replay.can_capture import (
   read_capture,
 )
 from tools.replay.export import acc_table, add_signals, write_table
-from tools.replay.process_replay import CONFIGS, ReplayLog, check_process, check_processes
+from tools.replay.process_replay import CONFIGS, check_process
 from tools.replay.reference import REFERENCE_DIR, REFERENCES
 
 REF = {name: list(LogReader(REFERENCE_DIR / name / "rlog.zst")) for name in REFERENCES}
@@ -31,21 +31,6 @@ def test_process_replay_passes_on_reference_logs(name, process):
   res = check_process(process, REF[name])
   assert res.ok, res.report()
   assert res.compared > 100
-
-
-def test_parallel_replay_equals_one_after_the_other():
-  """check_processes (forked workers sharing one parse) gives each process's result, in the order asked,
-  as check_process does; a log it cannot replay fails the same way (the worker's error, in the parent)."""
-  names = ["controlsd", "card", "plannerd", "radard"]
-  log = ReplayLog(REF["mpc_pif"])
-  parallel = check_processes(names, log)
-  assert [r.process for r in parallel] == names
-  assert [(r.compared, r.report()) for r in parallel] == [(r.compared, r.report()) for r in
-                                                           (check_process(n, log) for n in names)]
-  assert all(r.ok for r in parallel)
-  no_car_params = [e for e in REF["mpc_pif"] if e.which() != "carParams"]
-  with pytest.raises(ValueError, match="no carParams"):
-    check_processes(names, no_car_params)
 
 
 def test_process_replay_fails_readably_when_a_gain_changes():

@@ -91,10 +91,11 @@ def cmd_fit(a) -> int:
 
 
 def cmd_process(a) -> int:
-  from tools.replay.process_replay import CONFIGS, ReplayLog, check_processes
+  from tools.replay.process_replay import CONFIGS, ReplayLog, check_process
   events = ReplayLog(LogReader(a.route).raw())   # parsed once for every process checked
   ok = True
-  for res in check_processes(a.process or list(CONFIGS), events):
+  for name in a.process or list(CONFIGS):
+    res = check_process(name, events)
     print(res.report())
     ok &= res.ok
   return 0 if ok else 1

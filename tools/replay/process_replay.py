@@ -11,8 +11,7 @@ Its outputs are compared, message by message and field by field, with the output
 from __future__ import annotations
 
 import math
-import multiprocessing
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from itertools import groupby
 from operator import itemgetter
@@ -179,27 +178,3 @@ def check_process(name: str, log: Iterable | ReplayLog, make=None) -> ReplayResu
         y = y.event if isinstance(y, Message) else y
         res.diffs += compare_events(x, y, f"{svc}[{i}] t={x.logMonoTime / 1e9:.2f}s")
   return res
-
-
-_SHARED_LOG: ReplayLog | None = None   # the parent's parsed log, which forked workers inherit
-
-
-def _check_shared(name: str) -> ReplayResult:
-  return check_process(name, _SHARED_LOG)
-
-
-def check_processes(names: Sequence[str], log: Iterable | ReplayLog, workers: int | None = None) -> list[ReplayResult]:
-  """check_process for each name, in that order. Several names run in parallel in forked workers (at most
-  `workers`, default one per name), which share the parent's parse of the log: the three replays are
-  independent, and the slowest alone is about 40% of the sum. One worker, or no fork: one after the other."""
-  log = log if isinstance(log, ReplayLog) else ReplayLog(log)
-  workers = min(len(names), workers or len(names))
-  if workers <= 1 or "fork" not in multiprocessing.get_all_start_methods():
-    return [check_process(name, log) for name in names]
-  global _SHARED_LOG
-  _SHARED_LOG = log
-  try:
-    with multiprocessing.get_context("fork").Pool(workers) as pool:
-      return pool.map(_check_shared, names, chunksize=1)
-  finally:
-    _SHARED_LOG = None
