@@ -7,6 +7,9 @@ import sys
 # name -> (module with main(argv) -> int, one-line help)
 SUBCOMMANDS: dict[str, tuple[str, str]] = {
   "sim": ("tools.sim.cli", "run the simulated platoon (lockstep, full CAN path) and write a report"),
+  "sweep": ("tools.sweep.cli", "many platoon configs (grids, random samples) on the batch engine, locally or on Dask"),
+  "tune": ("tools.tune.cli", "the paper's section 5: scale the PI(F) gains until the platoon is string stable"),
+  "freq": ("tools.analysis.freq_cli", "frequency response: sine-swept lead, fitted gain/phase vs the linearised model"),
   "paper": ("tools.analysis.paper", "reproduce the paper's six experiments and judge each claim against the numbers"),
   "manager": ("selfdrive.manager.manager", "run the real-time stack: --sim (simulated Civic) or --device (SocketCAN)"),
   "loggerd": ("selfdrive.loggerd.loggerd", "record every logged service to rlog segments"),
