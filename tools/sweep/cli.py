@@ -86,7 +86,8 @@ def definition_from_args(a: argparse.Namespace) -> tuple[dict, str]:
       raise ValueError(f"--set {item!r}: expected NAME=VALUE")
     data["fixed"][name.strip()] = _parse_text(raw)
   for key, opt in (("scenario", "scenario"), ("followers", "followers"), ("duration_s", "duration"),
-                   ("seed", "seed"), ("metrics", "metrics"), ("samples", "samples"), ("chunk_configs", "chunk_configs")):
+                   ("seed", "seed"), ("metrics", "metrics"), ("samples", "samples"),
+                   ("chunk_configs", "chunk_configs")):
     if getattr(a, opt) is not None:
       data[key] = getattr(a, opt)
   if a.grid or a.random or a.set:

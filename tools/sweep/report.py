@@ -33,7 +33,8 @@ def config_table(out: Path, sweep: Sweep) -> dict[str, np.ndarray]:
     collision[cid] |= bool(t["collision"][r])
     for k in sweep.swept:
       values[k][cid] = t[k][r]
-  return {"max_amplification": amp, "collision": collision, **{k: np.asarray(v, dtype=object) for k, v in values.items()}}
+  return {"max_amplification": amp, "collision": collision,
+          **{k: np.asarray(v, dtype=object) for k, v in values.items()}}
 
 
 def _axis(values: np.ndarray) -> tuple[np.ndarray, list, bool]:

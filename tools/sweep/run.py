@@ -218,7 +218,8 @@ def run_sweep(s: Sweep, out: Path, executor, resume: bool = False, progress: boo
   ran = sum(len(chunks[n]) for n in todo)
   info.update({"complete": True, "wall_s": round(wall, 3), "configs_run": ran, "chunks_resumed": len(done),
                "configs_per_s": round(ran / wall, 3) if wall > 0 and ran else None,
-               "vehicle_seconds_per_s": round(ran * s.followers * s.duration() / wall, 1) if wall > 0 and ran else None})
+               "vehicle_seconds_per_s": round(ran * s.followers * s.duration() / wall, 1) if wall > 0 and ran
+               else None})
   _write_json(out / SWEEP_JSON, info)
   return info
 
