@@ -53,6 +53,8 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--workers", type=Bounded(1, 1024, integer=True), default=None,
                  help="local worker processes (default: all cores)")
   p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT", help="run the chunks on a Dask cluster")
+  p.add_argument("--scheduler-timeout", type=Bounded(0.0, 3600.0, "s", lo_open=True), default=30.0,
+                 help="s to wait for the scheduler (default 30)")
   p.add_argument("--resume", action="store_true", help="continue the sweep in OUT: skip its finished chunks")
   p.add_argument("--no-report", action="store_true", help="skip report.html and its figures")
   p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -102,7 +104,7 @@ def executor_from_args(a: argparse.Namespace):
       raise ValueError("--workers is for local runs; a Dask cluster has its own workers (drop --workers)")
     if not a.scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")) or "://" == a.scheduler[-3:]:
       raise ValueError(f"--scheduler {a.scheduler!r}: expected a Dask scheduler address like tcp://HOST:8786")
-    return DaskExecutor(a.scheduler)
+    return DaskExecutor(a.scheduler, a.scheduler_timeout)
   return LocalExecutor(a.workers or os.cpu_count() or 1)
 
 
@@ -122,8 +124,11 @@ def main(argv: list[str] | None = None) -> int:
   except (ValueError, KeyError, TypeError) as e:
     print(f"longpilot sweep: {one_line(e)}", file=sys.stderr)
     return 2
+  from tools.analysis.outputs import interrupt_on_sigterm
   try:
-    info = run_sweep(sweep, a.out, executor, a.resume, progress=not a.no_progress)
+    executor.connect()
+    with interrupt_on_sigterm():
+      info = run_sweep(sweep, a.out, executor, a.resume, progress=not a.no_progress)
   except ValueError as e:
     print(f"longpilot sweep: {one_line(e)}", file=sys.stderr)
     return 2
@@ -131,6 +136,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"longpilot sweep: interrupted; finished chunks are in {a.out / 'chunks'} (--resume continues)",
           file=sys.stderr)
     return 130
+  finally:
+    executor.close()
   if not a.no_report:
     from tools.sweep.report import write_report
     write_report(a.out, sweep)

@@ -128,6 +128,12 @@ def versions() -> dict:
 class LocalExecutor:
   """Chunks on `workers` local processes (1: this process)."""
 
+  def connect(self) -> None:
+    pass
+
+  def close(self) -> None:
+    pass
+
   def __init__(self, workers: int):
     self.workers = workers
     self.name = f"local, {workers} process{'es' if workers > 1 else ''}"
@@ -162,13 +168,20 @@ class DaskExecutor:
     self.digest = ""    # set by run_sweep: task keys name the sweep (the same chunk of the same sweep = one task)
     self.name = f"dask {address}"
 
-  def run(self, jobs, on_done):
-    from distributed import Client, as_completed
+  def connect(self) -> None:
+    """Connect now (before OUT is touched): an unreachable scheduler is a one-line ValueError."""
+    from distributed import Client
     try:
-      client = Client(self.address, timeout=self.timeout_s)
+      self.client = Client(self.address, timeout=self.timeout_s)
     except (OSError, TimeoutError) as e:
-      raise ValueError(f"--scheduler {self.address}: cannot connect ({type(e).__name__}: "
-                       f"{str(e).splitlines()[0] if str(e) else 'timed out'})") from None
+      raise ValueError(f"--scheduler {self.address}: cannot connect within {self.timeout_s:g} s "
+                       f"({type(e).__name__}{': ' + str(e).splitlines()[0] if str(e) else ''})") from None
+
+  def run(self, jobs, on_done):
+    from distributed import as_completed
+    if getattr(self, "client", None) is None:
+      self.connect()
+    client = self.client
     try:
       futures = {}
       for n, args in jobs:
@@ -177,7 +190,12 @@ class DaskExecutor:
       for fut in as_completed(futures):
         on_done(futures[fut], fut.result())
     finally:
-      client.close()
+      self.close()
+
+  def close(self) -> None:
+    if getattr(self, "client", None) is not None:
+      self.client.close()
+      self.client = None
 
 
 def run_sweep(s: Sweep, out: Path, executor, resume: bool = False, progress: bool = True) -> dict:
