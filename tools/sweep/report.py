@@ -127,8 +127,9 @@ def write_report(out: Path, sweep: Sweep) -> Path:
   for n, (xname, yname) in enumerate(itertools.combinations(varying, 2)):
     gridded = xname in sweep.grid and yname in sweep.grid
     figs.append((xname, yname, heatmap(table, xname, yname, out / f"heatmap_{n}.png", gridded)))
-  if len(varying) == 1:
-    figs.append((varying[0], "", _line(table, varying[0], out / "amplification.png")))
+  if len(varying) <= 1:   # one axis: the worst amplification along it
+    name = (varying or sweep.swept)[0]
+    figs.append((name, "", _line(table, name, out / "amplification.png")))
   amp = table["max_amplification"]
   stable = int(np.sum((amp <= 1.0) & ~table["collision"]))
   rows = "".join(f"<h2>{html.escape(x)}{' x ' + html.escape(y) if y else ''}</h2><img src='{p.name}'>"
