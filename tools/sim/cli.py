@@ -122,6 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
                  help=f"probability a scan misses the lead, {PROBABILITY.range_text}")
   p.add_argument("--param", action="append", default=[], metavar="FIELD=VALUE",
                  help="CarParams override for every follower, e.g. longitudinalTuning.kf=2.0 (repeatable)")
+  p.add_argument("--param-file", type=Path, default=None,
+                 help="JSON object of CarParams overrides (e.g. `longpilot tune`'s tuned.json); --param wins")
   p.add_argument("--vehicles", type=Path, default=None, help="JSON list of per-follower settings")
   p.add_argument("--sim-switch", action="append", default=[], choices=list(SWITCHES), metavar="NAME",
                  help="take an element out of the run (repeatable): " +
@@ -154,8 +156,21 @@ def _vehicle_value(n: int, key: str, value):
   return value
 
 
+def param_file(path: Path | None) -> dict:
+  """--param-file: a JSON object of CarParams fields by dotted path ({} without the option)."""
+  if path is None:
+    return {}
+  try:
+    data = json.loads(path.read_text())
+  except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+    raise ValueError(f"--param-file {path}: {getattr(e, 'strerror', None) or e}") from None
+  if not isinstance(data, dict) or not all(isinstance(k, str) for k in data):
+    raise ValueError(f"--param-file {path}: expected a JSON object of CarParams fields, e.g. {{\"computeGbScale\": 5}}")
+  return data
+
+
 def vehicle_configs(a: argparse.Namespace) -> list[VehicleConfig]:
-  base = {"planner": a.planner, "preset": a.preset, "params": parse_overrides(a.param),
+  base = {"planner": a.planner, "preset": a.preset, "params": {**param_file(a.param_file), **parse_overrides(a.param)},
           "actuator_strength": a.actuator_strength, "actuator_lag": a.actuator_lag,
           "actuator_delay": a.actuator_delay}
   per_vehicle = [{}] * a.followers
