@@ -49,7 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
                  help="full (default): every metrics.json field, from traces; stream: the engine's streaming "
                       "metrics only (less memory and time)")
   p.add_argument("--chunk-configs", type=Bounded(1, 100_000, integer=True), default=None,
-                 help="configs per chunk (default 16)")
+                 help="configs per chunk (default: 1/8 of the configs, at most 2048 vehicles with --metrics stream, "
+                      "128 with full)")
   p.add_argument("--workers", type=Bounded(1, 1024, integer=True), default=None,
                  help="local worker processes (default: all cores)")
   p.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT", help="run the chunks on a Dask cluster")

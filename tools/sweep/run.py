@@ -206,7 +206,7 @@ def run_sweep(s: Sweep, out: Path, executor, resume: bool = False, progress: boo
   out = Path(out)
   done = prepare_out(out, s, resume)
   configs = s.configs()
-  chunks = chunk_ids(len(configs), s.chunk_configs)
+  chunks = chunk_ids(len(configs), s.chunk_size())
   definition = {**s.definition(), "duration_s": s.duration()}
   info = {"digest": s.digest(), "definition": definition, "n_configs": len(configs), "n_chunks": len(chunks),
           "swept": s.swept, "versions": versions(), "executor": executor.name, "complete": False}

@@ -53,7 +53,11 @@ METRIC_MODES = ("full", "stream")
 SETTLE_AFTER_S = 60.0      # default duration: this long after the lead's disturbance ends
 MAX_CONFIGS = 10_000_000
 MAX_FOLLOWERS = 100
-DEFAULT_CHUNK_CONFIGS = 16
+# Chunks (default): at least MIN_CHUNKS of them so a few workers share the work, each at most this many vehicles:
+# the batch engine's cost is mostly per tick (~150 NumPy calls), so big chunks are cheap per vehicle; `full`
+# metrics keep every trace of a chunk in memory (~1.4 MB per vehicle and 100 s).
+CHUNK_VEHICLES = {"stream": 2048, "full": 128}
+MIN_CHUNKS = 8
 
 
 @dataclass
@@ -68,7 +72,7 @@ class Sweep:
   grid: dict = field(default_factory=dict)
   random: dict = field(default_factory=dict)
   samples: int = 0
-  chunk_configs: int = DEFAULT_CHUNK_CONFIGS
+  chunk_configs: int | None = None     # None: the default (CHUNK_VEHICLES, MIN_CHUNKS)
 
   @property
   def swept(self) -> list[str]:
@@ -78,7 +82,17 @@ class Sweep:
     return {"scenario": self.scenario, "followers": self.followers, "duration_s": self.duration(),
             "seed": self.seed, "metrics": self.metrics, "fixed": self.fixed, "grid": self.grid,
             "random": {k: list(v) for k, v in self.random.items()}, "samples": self.samples,
-            "chunk_configs": self.chunk_configs}
+            "chunk_configs": self.chunk_size()}
+
+  def n_configs(self) -> int:
+    return math.prod(len(v) for v in self.grid.values()) * max(self.samples, 1)
+
+  def chunk_size(self) -> int:
+    """Configs per chunk: given, or the default (a function of the definition only, never of the executor)."""
+    if self.chunk_configs is not None:
+      return self.chunk_configs
+    cap = max(CHUNK_VEHICLES[self.metrics] // self.followers, 1)
+    return max(1, min(cap, math.ceil(self.n_configs() / MIN_CHUNKS)))
 
   def digest(self) -> str:
     """Identifies the configs and how they are chunked: --resume refuses an OUT of another definition."""
@@ -234,7 +248,8 @@ def build(data: dict, where: str = "sweep") -> Sweep:
   s.followers = _integer(f"{where}: followers", data.get("followers", 5), 1, MAX_FOLLOWERS)
   s.seed = _integer(f"{where}: seed", data.get("seed", 0), 0, 2**32 - 1)
   s.samples = _integer(f"{where}: samples", data.get("samples", 0), 0, MAX_CONFIGS)
-  s.chunk_configs = _integer(f"{where}: chunk_configs", data.get("chunk_configs", DEFAULT_CHUNK_CONFIGS), 1, 100_000)
+  if data.get("chunk_configs") is not None:
+    s.chunk_configs = _integer(f"{where}: chunk_configs", data["chunk_configs"], 1, 100_000)
   s.metrics = data.get("metrics", "full")
   if s.metrics not in METRIC_MODES:
     raise ValueError(f"{where}: metrics: {s.metrics!r}; choose one of {', '.join(METRIC_MODES)}")
@@ -271,7 +286,7 @@ def build(data: dict, where: str = "sweep") -> Sweep:
     raise ValueError(f"{where}: samples: {s.samples} but no random fields (--random NAME=LO:HI)")
   if not s.swept:
     raise ValueError(f"{where}: nothing to sweep: give grid or random fields (--grid NAME=v1,v2 / --random)")
-  n = math.prod(len(v) for v in s.grid.values()) * max(s.samples, 1)
+  n = s.n_configs()
   if n > MAX_CONFIGS:
     raise ValueError(f"{where}: {n} configs; at most {MAX_CONFIGS}")
   _check_configs(s, where)
