@@ -78,3 +78,13 @@ def test_sim_param_file_bad_input(tmp_path, capsys, text, message):
   assert run("sim", "--engine", "batch", "--param-file", str(path), "--out", str(tmp_path / "o")) == 2
   err = capsys.readouterr().err
   assert message in err and err.count("\n") == 1, err
+
+
+@pytest.mark.slow
+def test_from_drive_takes_the_actuator_strength_from_a_recorded_drive(tmp_path):
+  from tools.tune.cli import C_BOSCH, fit_from_drive
+  drive = tmp_path / "drive"
+  assert run("sim", "--followers", "1", "--duration", "60", "--actuator-strength", "0.7", "--no-plots",
+             "--no-traces", "--out", str(drive)) == 0
+  fit = fit_from_drive(drive / "vehicle1")
+  assert fit.c / C_BOSCH == pytest.approx(0.7, rel=0.05)

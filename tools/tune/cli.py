@@ -95,11 +95,11 @@ def setup_from_args(a: argparse.Namespace):
 
 
 def fit_from_drive(route: Path):
-  from tools.replay.cli import _events
+  from tools.lib.logreader import LogReader
   from tools.replay.export import acc_table
   from tools.replay.fit_actuator import fit_from_table
   try:
-    table = acc_table(_events(route))
+    table = acc_table(list(LogReader(str(route))))
   except (OSError, ValueError) as e:
     raise ValueError(f"--from-drive {route}: {one_line(e)}") from None
   if not len(table["t_s"]):
