@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
@@ -248,3 +249,35 @@ def test_missing_file_and_output_that_is_a_file(tmp_path, capsys):
   assert sweep(tmp_path / "other", "--grid", "computeGbScale=3", "--no-progress") == 2
   assert "holds other files" in capsys.readouterr().err
   assert (tmp_path / "other" / "notes.txt").read_text() == "mine"
+
+
+def test_region_outline_follows_the_cells():
+  from tools.sweep.report import region_edges
+  inside = np.array([[True, False], [True, True]])
+  edges = {tuple(sorted(e)) for e in region_edges(inside)}
+  assert len(edges) == 8     # an L of three cells: 8 unit edges around it
+  assert ((0.5, -0.5), (0.5, 0.5)) in edges and ((-0.5, -0.5), (0.5, -0.5)) in edges
+  assert region_edges(np.zeros((2, 2), bool)) == []
+
+
+def test_preset_maps_build_and_list(capsys):
+  from tools.sweep.maps import MAPS
+  for name, m in MAPS.items():
+    s = build(m.definition(), f"--map {name}")
+    assert s.n_configs() >= 36 and len(s.grid) == 2
+  assert longpilot(["sweep", "--list-maps"]) == 0
+  assert "ktau-ideal" in capsys.readouterr().out
+  ideal = build(MAPS["ktau-ideal"].definition())
+  cp = vehicle_configs(ideal, {"linear_k": 0.2, "plannerParams.linearTimeHeadway": 1.7})[0].car_params()
+  assert list(cp.longitudinalTuning.kiV) == [0.0, 0.0] and cp.longitudinalTuning.kpV[0] == pytest.approx(6.0)
+  assert cp.plannerParams.linearVariant == "paper" and cp.plannerParams.linearTimeHeadway == pytest.approx(1.7)
+
+
+def test_default_chunks_depend_on_the_definition_only():
+  s = build({"grid": {"computeGbScale": [2, 3, 4]}, "random": {"actuator_lag_s": [0, 0.5]}, "samples": 100,
+             "metrics": "stream"})
+  assert s.chunk_size() == 38                       # 300 configs in >= 8 chunks
+  assert build({**s.definition(), "metrics": "full"}).chunk_size() == 38   # given: kept
+  big = build({"grid": {"computeGbScale": [2, 3]}, "random": {"actuator_lag_s": [0, 0.5]}, "samples": 10_000,
+               "metrics": "full"})
+  assert big.chunk_size() == 128 // 5               # full metrics: at most 128 vehicles per chunk
