@@ -82,15 +82,17 @@ def test_results_and_sweep_json(tmp_path, reference):
 @pytest.mark.slow
 def test_full_metrics_are_metrics_json_fields(tmp_path):
   out = tmp_path / "full"
-  assert sweep(out, "--grid", "computeGbScale=3", "--followers", "1", "--duration", "60", "--no-progress") == 0
+  assert sweep(out, "--grid", "v_high=28,30", "--followers", "1", "--duration", "60", "--no-progress") == 0
   rows = table(out)
-  assert len(rows) == 1
+  assert len(rows) == 2 and [r["v_high"] for r in rows] == [28, 30]
+  # a scenario parameter reaches the lead: its speed swing (follower's / amplification) is v_high - v_low
+  assert [r["max_abs_dv_mps"] / r["amplification"] for r in rows] == pytest.approx([3.0, 5.0], abs=1e-6)
   for key in ("settling_time_s", "steady_oscillation_mps", "ss_index", "acceleration.index",
               "deceleration.amplification", "p_term_max_mps2", "platoon_string_stable"):
     assert key in rows[0]
   assert (out / "report.html").exists() and (out / "amplification.png").exists()
   info = json.loads((out / "sweep.json").read_text())
-  assert info["complete"] and info["definition"]["grid"] == {"computeGbScale": [3]}
+  assert info["complete"] and info["definition"]["grid"] == {"v_high": [28, 30]}
   assert info["versions"]["numpy"] and info["wall_s"] > 0
 
 

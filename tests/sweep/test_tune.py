@@ -44,7 +44,7 @@ def test_tune_converges_and_sim_runs_the_result_string_stable(tmp_path, capsys):
   assert m["string_stable"] is True and all(f["amplification"] <= 1.0 for f in m["followers"])
   # none of a range of small scales is enough: said so, exit 1, no tuned.json, the best named
   bad = tmp_path / "small"
-  assert run("tune", "--followers", "2", "--scales", "1,1.5", "--out", str(bad)) == 1
+  assert run("tune", "--followers", "1", "--scales", "1,1.5", "--out", str(bad)) == 1
   assert "no s in 1..1.5 (2 values) meets every criterion; best: s = 1.5" in capsys.readouterr().err
   assert not (bad / "tuned.json").exists()
   assert json.loads((bad / "tune.json").read_text())["converged"] is False
