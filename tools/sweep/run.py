@@ -122,7 +122,23 @@ def versions() -> dict:
       out[pkg] = version(pkg)
     except PackageNotFoundError:
       out[pkg] = None
+  out["git_commit"] = _git_commit()
   return out
+
+
+def _git_commit() -> str | None:
+  """The checkout's commit (with "-dirty" for uncommitted changes), None outside a git checkout."""
+  import subprocess
+  root = Path(__file__).resolve().parents[2]
+  try:
+    head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
+    dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                           capture_output=True, text=True, timeout=10)
+  except (OSError, subprocess.TimeoutExpired):
+    return None
+  if head.returncode != 0:
+    return None
+  return head.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
 
 
 class LocalExecutor:
