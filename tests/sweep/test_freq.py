@@ -6,17 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from selfdrive.cli import main as longpilot
+from tests.sweep import longpilot
 from tools.analysis.freq import LinearLoop, first_harmonic, planner_only_gain
 
 PAPER = ["--planner", "linear", "--param", "plannerParams.linearVariant=paper"]
 
-
-def run(*args) -> int:
-  try:
-    return longpilot(list(args))
-  except SystemExit as e:
-    return int(e.code)
 
 
 def test_first_harmonic_recovers_gain_and_phase():
@@ -48,7 +42,7 @@ def test_models_limits():
 def test_paper_variant_matches_the_linearised_model_within_5_percent(tmp_path):
   out = tmp_path / "freq"
   freqs = [0.02, 0.05, 0.1, 0.2]
-  assert run("freq", *PAPER, "--freqs", ",".join(map(str, freqs)), "--out", str(out)) == 0
+  assert longpilot("freq", *PAPER, "--freqs", ",".join(map(str, freqs)), "--out", str(out)) == 0
   r = json.loads((out / "freq.json").read_text())
   assert r["frequencies_hz"] == freqs and len(r["followers"]) == 1 and not r["collision"]
   sim, model = np.array(r["followers"][0]["gain"]), np.array(r["closed_loop_model_gain"])
@@ -70,6 +64,6 @@ def test_paper_variant_matches_the_linearised_model_within_5_percent(tmp_path):
   (["--followers", "0"], "argument --followers"),
 ])
 def test_bad_freq_options_are_one_line_exit_2(tmp_path, capsys, args, message):
-  assert run("freq", *args, "--out", str(tmp_path / "o")) == 2
+  assert longpilot("freq", *args, "--out", str(tmp_path / "o")) == 2
   err = capsys.readouterr().err
   assert message in err and err.count("\n") == 1, err

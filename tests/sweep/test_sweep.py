@@ -12,8 +12,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from selfdrive.cli import main as longpilot
 from tests.conftest import REPO
+from tests.sweep import longpilot
 from tools.sweep.spec import build, vehicle_configs
 
 # 4 configs x 2 followers x 40 s in 2 chunks: small enough for CI, two chunks so executors can reorder them
@@ -23,10 +23,7 @@ VENV_BIN = os.path.dirname(sys.executable)
 
 
 def sweep(out, *args) -> int:
-  try:
-    return longpilot(["sweep", *args, "--out", str(out)])
-  except SystemExit as e:   # argparse's usage errors
-    return int(e.code)
+  return longpilot("sweep", *args, "--out", out)
 
 
 def table(out):
@@ -267,7 +264,7 @@ def test_preset_maps_build_and_list(capsys):
   for name, m in MAPS.items():
     s = build(m.definition(), f"--map {name}")
     assert s.n_configs() >= 36 and len(s.grid) == 2
-  assert longpilot(["sweep", "--list-maps"]) == 0
+  assert longpilot("sweep", "--list-maps") == 0
   assert "ktau-ideal" in capsys.readouterr().out
   ideal = build(MAPS["ktau-ideal"].definition())
   cp = vehicle_configs(ideal, {"linear_k": 0.2, "plannerParams.linearTimeHeadway": 1.7})[0].car_params()

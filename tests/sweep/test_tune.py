@@ -4,15 +4,8 @@ import json
 
 import pytest
 
-from selfdrive.cli import main as longpilot
+from tests.sweep import longpilot
 from tools.tune.procedure import AStar, TuneSetup
-
-
-def run(*args) -> int:
-  try:
-    return longpilot(list(args))
-  except SystemExit as e:
-    return int(e.code)
 
 
 def test_initial_gains_are_the_papers():
@@ -29,7 +22,7 @@ def test_initial_gains_are_the_papers():
 @pytest.mark.slow
 def test_tune_converges_and_sim_runs_the_result_string_stable(tmp_path, capsys):
   out = tmp_path / "tune"
-  assert run("tune", "--planner", "linear", "--followers", "2", "--scales", "1,4", "--out", str(out)) == 0
+  assert longpilot("tune", "--planner", "linear", "--followers", "2", "--scales", "1,4", "--out", str(out)) == 0
   info = json.loads((out / "tune.json").read_text())
   assert info["converged"] and info["tuned_s"] == 4.0
   first = info["curve"][0]
@@ -38,13 +31,13 @@ def test_tune_converges_and_sim_runs_the_result_string_stable(tmp_path, capsys):
   assert tuned["longitudinalTuning.kpV"] == pytest.approx([3.0, 1.0])
   assert (out / "amplification_vs_s.png").exists() and (out / "report.html").exists()
   check = tmp_path / "check"
-  assert run("sim", "--engine", "batch", "--followers", "2", "--param-file", str(out / "tuned.json"),
+  assert longpilot("sim", "--engine", "batch", "--followers", "2", "--param-file", str(out / "tuned.json"),
              "--out", str(check), "--no-plots", "--no-traces") == 0
   m = json.loads((check / "metrics.json").read_text())
   assert m["string_stable"] is True and all(f["amplification"] <= 1.0 for f in m["followers"])
   # none of a range of small scales is enough: said so, exit 1, no tuned.json, the best named
   bad = tmp_path / "small"
-  assert run("tune", "--followers", "1", "--scales", "1,1.5", "--out", str(bad)) == 1
+  assert longpilot("tune", "--followers", "1", "--scales", "1,1.5", "--out", str(bad)) == 1
   assert "no s in 1..1.5 (2 values) meets every criterion; best: s = 1.5" in capsys.readouterr().err
   assert not (bad / "tuned.json").exists()
   assert json.loads((bad / "tune.json").read_text())["converged"] is False
@@ -64,7 +57,7 @@ BAD = [
 
 @pytest.mark.parametrize("args,message", BAD, ids=[m for _, m in BAD])
 def test_bad_tune_options_are_one_line_exit_2(tmp_path, capsys, args, message):
-  assert run("tune", *args, "--out", str(tmp_path / "o")) == 2
+  assert longpilot("tune", *args, "--out", str(tmp_path / "o")) == 2
   err = capsys.readouterr().err
   assert message in err and err.count("\n") == 1 and "Traceback" not in err, err
   assert not (tmp_path / "o").exists()
@@ -75,7 +68,7 @@ def test_bad_tune_options_are_one_line_exit_2(tmp_path, capsys, args, message):
 def test_sim_param_file_bad_input(tmp_path, capsys, text, message):
   path = tmp_path / "p.json"
   path.write_text(text)
-  assert run("sim", "--engine", "batch", "--param-file", str(path), "--out", str(tmp_path / "o")) == 2
+  assert longpilot("sim", "--engine", "batch", "--param-file", str(path), "--out", str(tmp_path / "o")) == 2
   err = capsys.readouterr().err
   assert message in err and err.count("\n") == 1, err
 
@@ -84,7 +77,7 @@ def test_sim_param_file_bad_input(tmp_path, capsys, text, message):
 def test_from_drive_takes_the_actuator_strength_from_a_recorded_drive(tmp_path):
   from tools.tune.cli import C_BOSCH, fit_from_drive
   drive = tmp_path / "drive"
-  assert run("sim", "--followers", "1", "--duration", "60", "--actuator-strength", "0.7", "--no-plots",
+  assert longpilot("sim", "--followers", "1", "--duration", "60", "--actuator-strength", "0.7", "--no-plots",
              "--no-traces", "--out", str(drive)) == 0
   fit = fit_from_drive(drive / "vehicle1")
   assert fit.c / C_BOSCH == pytest.approx(0.7, rel=0.05)

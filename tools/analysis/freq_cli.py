@@ -113,10 +113,8 @@ def bode(result: dict, path: Path) -> Path:
   ap.set_xlabel("frequency (Hz)")
   ag.legend(fontsize=8)
   ag.set_title(f"{result['planner']} planner, preset {result['preset']}", fontsize=9)
-  fig.tight_layout()
-  fig.savefig(path, dpi=110)
-  plt.close(fig)
-  return path
+  from tools.sweep.report import save_figure
+  return save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:

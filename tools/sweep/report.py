@@ -16,6 +16,15 @@ from tools.sweep.spec import Sweep
 K_NAME, TAU_NAME = "linear_k", "plannerParams.linearTimeHeadway"
 
 
+def save_figure(fig, path: Path) -> Path:
+  """Lay out, write (PNG at the reports' resolution) and free a figure."""
+  import matplotlib.pyplot as plt
+  fig.tight_layout()
+  fig.savefig(path, dpi=110)
+  plt.close(fig)
+  return path
+
+
 def config_table(out: Path, sweep: Sweep) -> dict[str, np.ndarray]:
   """Per config: each swept field's value, max_amplification (over followers; NaN if none defined) and
   collision (any follower)."""
@@ -113,10 +122,7 @@ def heatmap(table: dict, xname: str, yname: str, path: Path, gridded: bool) -> P
   ax.set_xlabel(xname)
   ax.set_ylabel(yname)
   ax.set_title("string-stable region (max amplification <= 1) outlined; x = collision", fontsize=9)
-  fig.tight_layout()
-  fig.savefig(path, dpi=110)
-  plt.close(fig)
-  return path
+  return save_figure(fig, path)
 
 
 def write_report(out: Path, sweep: Sweep) -> Path:
@@ -155,7 +161,4 @@ def _line(table: dict, name: str, path: Path) -> Path:
   ax.axhline(1.0, color="k", linestyle="--", linewidth=1)
   ax.set_xlabel(name)
   ax.set_ylabel("max amplification over followers")
-  fig.tight_layout()
-  fig.savefig(path, dpi=110)
-  plt.close(fig)
-  return path
+  return save_figure(fig, path)

@@ -124,10 +124,8 @@ def plot_curve(curve: list[dict], path: Path, tuned_s: float | None) -> Path:
   ax.set_xlabel("gain scale s (k_p = s a*/2, k_i = k_p/10)")
   ax.set_ylabel("max amplification over followers")
   ax.legend(fontsize=8)
-  fig.tight_layout()
-  fig.savefig(path, dpi=110)
-  plt.close(fig)
-  return path
+  from tools.sweep.report import save_figure
+  return save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:
