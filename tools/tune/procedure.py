@@ -23,13 +23,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from tools.sim.cli import SETTLE_TIMEOUT_S
+
 MAX_AMPLIFICATION = 1.0
 MAX_STEADY_AMPLITUDE_MPS = 0.05
 DEFAULT_SCALES = tuple(round(1.0 + 0.25 * n, 2) for n in range(29))    # 1.0 .. 8.0
 # The oscillation test runs as long as `longpilot sim` lets a run settle (its until-settled cap): the steady-state
 # criterion reads the run's last 20 s, which 60 s after the disturbance is still the transient for an MPC
 # platoon (settling times up to 110 s measured on 5 followers)
-SETTLE_AFTER_S = 120.0
+SETTLE_AFTER_S = SETTLE_TIMEOUT_S
 
 
 @dataclass(frozen=True)
