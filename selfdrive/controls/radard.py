@@ -12,7 +12,7 @@ from selfdrive.car.car_helpers import get_radar_interface
 from selfdrive.common.numeric import where
 from selfdrive.common.realtime import DT_PLAN
 from selfdrive.common.simple_kalman import kf1d_update
-from selfdrive.messaging import can_capnp_to_list, new_message
+from selfdrive.messaging import can_capnp_to_list, new_event
 
 LEAD_KF_GAIN = (0.1988689, 0.28555364)  # openpilot's steady-state gain at 20 Hz
 LANE_HALF_WIDTH = 1.8                    # m
@@ -72,7 +72,7 @@ class Radard:
     self.tracks: dict[int, Track] = {}
 
   def step(self, sm, t: float) -> list[tuple[str, object]]:
-    data = self.radar.update([(m.event.logMonoTime, can_capnp_to_list(m)) for m in sm.msgs["can"]])
+    data = self.radar.update([(m.log_mono_time, can_capnp_to_list(m)) for m in sm.msgs["can"]])
     if data is None:
       return []
     v_ego = float(sm["carState"].vEgo)
@@ -89,12 +89,11 @@ class Radard:
 
     in_lane = sorted((trk for trk in self.tracks.values() if abs(trk.y_rel) < LANE_HALF_WIDTH),
                      key=lambda trk: trk.d_rel)
-    msg = new_message("radarState")
-    rs = msg.radarState
+    msg, rs = new_event("radarState")
     if in_lane:
-      in_lane[0].fill(rs.leadOne)
+      in_lane[0].fill(rs.init("leadOne"))
     if len(in_lane) > 1:
-      in_lane[1].fill(rs.leadTwo)
+      in_lane[1].fill(rs.init("leadTwo"))
     rs.droppedPoints = self.radar.dropped
     errs = rs.init("radarErrors", len(data.errors))
     for i, e in enumerate(data.errors):
