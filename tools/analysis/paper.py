@@ -1,9 +1,13 @@
 """`longpilot paper`: the paper's six experiments (REFERENCE §3), each claim checked against the numbers.
 
-    longpilot paper [EXPERIMENT ...|all] --out DIR [--followers N] [--jobs N] [--engine lockstep]
+    longpilot paper [EXPERIMENT ...|all] --out DIR [--followers N] [--jobs N] [--engine lockstep|batch]
 
 Every variant is a platoon run through the lockstep simulator (every daemon's step class, the full CAN
-path, rlogs), the runs in parallel processes. Each experiment runs with both linear-planner variants
+path, rlogs), the runs in parallel processes; with --engine batch through the batch engine (tools/sim/batch:
+the same numeric code on arrays, equal to lockstep within 1e-6 m/s for the linear planner and 1e-3 m/s for
+the MPC; no rlogs), many runs per batch-engine call, each cut where lockstep's stop test would have stopped
+it. The batch engine runs no sim switches: a side run that needs one runs on the lockstep engine (paper.json
+records the engine of every run). Each experiment runs with both linear-planner variants
 (plannerParams.linearVariant = fork, the authors' code as they ran it, and paper, the pure linear law of
 the paper's equations) where it uses the linear planner, and with both MPC grids (plannerParams.mpcGrid
 = op10s, the authors' 10 s grid, and paper, the 2 s grid of the paper's text) where it uses the MPC.
@@ -255,28 +259,68 @@ def slug(*parts: str) -> str:
   return "-".join("".join(c if c.isalnum() else "_" for c in p).strip("_") for p in parts if p)
 
 
-def run_task(task: Task, out: str, engine: str, logs: bool, plots: bool = True) -> dict:
-  """Worker: one platoon run into `out`; returns its summary (paper.json's run entry)."""
-  from tools.sim.cli import simulate
+def task_engine(task: Task, engine: str) -> str:
+  """The engine that runs `task` under `longpilot paper --engine engine`: the batch engine runs no sim switches,
+  so a side run that needs one goes on the lockstep engine (paper.json records the engine of every run)."""
+  return "lockstep" if engine == "lockstep" or task.switches else "batch"
+
+
+def _setup(task: Task) -> tuple:
+  """(scenario, follower configs, the longest the run may last) of a task."""
+  from tools.sim.cli import SETTLE_TIMEOUT_S
   from tools.sim.lockstep import VehicleConfig
   from tools.sim.scenarios import make_scenario
   from tools.sim.simulated_civic import ActuatorModel
-  out_dir = Path(out)
-  out_dir.mkdir(parents=True)
   scenario = make_scenario("oscillation", **dict(task.scenario_params))
   cfg = VehicleConfig(task.spec.planner, task.spec.preset, task.overrides, ActuatorModel(task.spec.actuator_strength),
                       switches=task.switches)
-  configs = [replace(cfg, actuator=replace(cfg.actuator)) for _ in range(task.followers)]
-  from tools.sim.cli import SETTLE_TIMEOUT_S
-  duration = scenario.disturbance_end + SETTLE_TIMEOUT_S
-  t0, cpu0 = time.monotonic(), time.process_time()
-  metrics, _, result = simulate("oscillation", scenario, configs, out_dir, duration, True, engine=engine,
-                                plots=plots, logs=logs)
+  return scenario, [replace(cfg, actuator=replace(cfg.actuator)) for _ in range(task.followers)], \
+    scenario.disturbance_end + SETTLE_TIMEOUT_S
+
+
+def _record(out_dir: Path, metrics: dict, result, engine: str, wall_s: float, cpu_s: float) -> dict:
+  """trace.npz beside the run's outputs; returns its summary (paper.json's run entry)."""
   np.savez_compressed(out_dir / "trace.npz", t=result.t[::TRACE_STEP], lead_v=result.lead_v[::TRACE_STEP],
                       **{f"{k}{i}": f[k][::TRACE_STEP].astype(np.float32)
                          for i, f in enumerate(result.followers, start=1) for k in TRACE_KEYS})
-  return {**summarize(metrics), "wall_s": round(time.monotonic() - t0, 1),
-          "cpu_s": round(time.process_time() - cpu0, 1)}
+  return {**summarize(metrics), "engine": engine, "wall_s": round(wall_s, 1), "cpu_s": round(cpu_s, 1)}
+
+
+def run_task(task: Task, out: str, logs: bool, plots: bool = True) -> dict:
+  """Worker: one platoon run on the lockstep engine into `out`; returns its summary."""
+  from tools.sim.cli import simulate
+  out_dir = Path(out)
+  out_dir.mkdir(parents=True)
+  scenario, configs, duration = _setup(task)
+  t0, cpu0 = time.monotonic(), time.process_time()
+  metrics, _, result = simulate("oscillation", scenario, configs, out_dir, duration, True, engine="lockstep",
+                                plots=plots, logs=logs)
+  return _record(out_dir, metrics, result, "lockstep", time.monotonic() - t0, time.process_time() - cpu0)
+
+
+def run_batch_tasks(items: list[tuple[Task, str, bool]]) -> list[dict]:
+  """Worker: platoon runs (task, out, plots) behind one scenario as ONE batch-engine call in this process (its
+  cost is mostly per tick, not per vehicle, so the runs share it), each cut where the lockstep engine's stop
+  test would have stopped it and written like a lockstep run (no rlogs). A run's wall_s / cpu_s: its even share
+  of the batch call plus its own outputs. Returns the summaries in the order of `items`."""
+  from tools.sim.cli import run_batch_platoons, write_run
+  setups = [_setup(task) for task, _, _ in items]
+  scenario, _, duration = setups[0]
+  if any(s[2] != duration or s[0] != scenario for s in setups):
+    raise ValueError("run_batch_tasks: the runs of one batch must share their scenario")
+  t0, cpu0 = time.monotonic(), time.process_time()
+  results = run_batch_platoons(scenario, [configs for _, configs, _ in setups], duration, True)
+  share_wall, share_cpu = (time.monotonic() - t0) / len(items), (time.process_time() - cpu0) / len(items)
+  out = []
+  for (_, rel, plots), (_, configs, _), result in zip(items, setups, results):
+    t1, cpu1 = time.monotonic(), time.process_time()
+    out_dir = Path(rel)
+    out_dir.mkdir(parents=True)
+    metrics, _ = write_run("oscillation", scenario, configs, out_dir, result, duration, True, share_wall,
+                           engine="batch", plots=plots)
+    out.append(_record(out_dir, metrics, result, "batch", share_wall + time.monotonic() - t1,
+                       share_cpu + time.process_time() - cpu1))
+  return out
 
 
 def summarize(metrics: dict) -> dict:
@@ -323,25 +367,53 @@ def plan_runs(names: list[str], followers: int, scenario_params: tuple = ()) -> 
   return plan, refs
 
 
-def _run_task(args: tuple) -> tuple:
-  key, task, out, engine, logs = args
-  return key, run_task(task, out, engine, logs, plots=not task.elements)   # side runs: numbers and trace only
+def _run_work(work: tuple) -> list[tuple]:
+  """Worker: ("lockstep", [(key, task, out, logs)]) or ("batch", [(key, task, out, logs), ...]) ->
+  [(key, summary)]. Side runs write numbers and trace.npz only (no figures)."""
+  engine, items = work
+  if engine == "lockstep":
+    ((key, task, out, logs),) = items
+    return [(key, run_task(task, out, logs, plots=not task.elements))]
+  summaries = run_batch_tasks([(task, out, not task.elements) for _, task, out, _ in items])
+  return [(key, s) for (key, _, _, _), s in zip(items, summaries)]
+
+
+def split_work(plan: Plan, todo: list, root: Path, jobs: int, engine: str, logs: bool) -> list[tuple]:
+  """The work items for the worker processes: one per lockstep run (the long ones, first) and the batch-engine
+  runs in at most `jobs` batches per scenario."""
+  def item(k):
+    return (k, plan.tasks[k], str(root / "runs" / plan.dirs[k]), logs)
+  work = [("lockstep", [item(k)]) for k in todo if task_engine(plan.tasks[k], engine) == "lockstep"]
+  by_scenario: dict[tuple, list] = {}
+  for k in todo:
+    if task_engine(plan.tasks[k], engine) == "batch":
+      by_scenario.setdefault(plan.tasks[k].scenario_params, []).append(k)
+  for keys in by_scenario.values():
+    # a batch's tick costs per code path (planner and variant), hardly per vehicle: consecutive slices of the
+    # runs sorted by code path keep the paths of a batch few
+    keys.sort(key=lambda k: (plan.tasks[k].spec.planner, plan.tasks[k].variant, plan.tasks[k].spec.preset))
+    n = min(jobs, len(keys))
+    bounds = [round(i * len(keys) / n) for i in range(n + 1)]
+    work += [("batch", [item(k) for k in keys[a:b]]) for a, b in zip(bounds, bounds[1:])]
+  return work
 
 
 def execute(plan: Plan, root: Path, jobs: int, engine: str, logs: bool, done: dict, log=print) -> None:
-  """Run every task of `plan` not in `done` (key -> summary), `jobs` at a time in worker processes, into
-  root/runs/<dir>. A failed or interrupted run stops the rest (their workers are terminated)."""
+  """Run every task of `plan` not in `done` (key -> summary), `jobs` work items at a time in worker processes,
+  into root/runs/<dir>: on the lockstep engine one run per item, on the batch engine (task_engine) many runs per
+  item. A failed or interrupted run stops the rest (their workers are terminated)."""
   todo = [k for k in plan.tasks if k not in done]
   if not todo:
     return
   n0 = len(done)
-  pool = get_context("spawn").Pool(max(1, min(jobs, len(todo))))
+  work = split_work(plan, todo, root, jobs, engine, logs)
+  pool = get_context("spawn").Pool(max(1, min(jobs, len(work))))
   try:
-    args = [(k, plan.tasks[k], str(root / "runs" / plan.dirs[k]), engine, logs) for k in todo]
-    for k, summary in pool.imap_unordered(_run_task, args):
-      done[k] = s = {"out": f"runs/{plan.dirs[k]}", **summary}
-      log(f"[{len(done) - n0}/{len(todo)}] {plan.dirs[k]}: {s['duration_s']:.0f} s driven in {s['wall_s']:.0f} s, "
-          f"max amplification {_f(s['max_amplification'])}")
+    for finished in pool.imap_unordered(_run_work, work):
+      for k, summary in finished:
+        done[k] = s = {"out": f"runs/{plan.dirs[k]}", **summary}
+        log(f"[{len(done) - n0}/{len(todo)}] {plan.dirs[k]} ({s['engine']}): {s['duration_s']:.0f} s driven in "
+            f"{s['wall_s']:.0f} s, max amplification {_f(s['max_amplification'])}")
     pool.close()
   except BaseException:
     pool.terminate()
@@ -398,8 +470,10 @@ def find_causes(failing: list[tuple[str, str]], followers: int, scenario_params:
     for (name, variant), (e, labels) in refs.items():
       ok, measured = EXPERIMENTS[name].judge({label: done[k] for label, k in labels.items()})
       runs = {label: done[k]["out"] for label, k in labels.items()}
+      engines = sorted({done[k]["engine"] for k in labels.values()})
       out[(name, variant)].append({"element": e.name, "description": e.description, "status": "run",
-                                   "reproduced": bool(ok), "measured": measured, "runs": runs})
+                                   "reproduced": bool(ok), "measured": measured, "runs": runs,
+                                   "engine": "/".join(engines)})
       rest = queues[(name, variant)][1:]
       if ok:
         out[(name, variant)] += [{"element": x.name, "description": x.description, "status": "not tried",
@@ -465,7 +539,8 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--jobs", type=Bounded(1, 64, integer=True), default=os.cpu_count() or 1,
                  help="parallel runs (default: the number of CPUs)")
   p.add_argument("--engine", choices=list(ENGINES), default="lockstep",
-                 help="lockstep (the batch engine comes with its own issue)")
+                 help="lockstep (default: the full CAN path) or batch (the same verdicts, much faster, no rlogs; "
+                      "side runs that need a sim switch still run on lockstep)")
   p.add_argument("--scenario-param", action="append", default=[], metavar="NAME=VALUE",
                  help="change the paper's oscillation (the README's verdicts use its defaults)")
   p.add_argument("--no-causes", action="store_true", help="skip the side runs that look for a failing claim's cause")
@@ -523,6 +598,8 @@ def main(argv: list[str] | None = None) -> int:
     params = parse_scenario_params("oscillation", a.scenario_param)
     make_scenario("oscillation", **params)   # check the values now
     check_output_dir(a.out)
+    if a.logs and a.engine == "batch":
+      raise ValueError("--logs: the batch engine writes no rlogs; use --engine lockstep for them")
   except ValueError as e:
     print(f"longpilot paper: {one_line(e)}", file=sys.stderr)
     return 2

@@ -234,19 +234,26 @@ def scenario_config(name: str, scenario) -> dict:
 
 def run_batch(scenario, configs: list[VehicleConfig], duration: float, until_settled: bool, seed: int,
               mpc_solver: str, progress=None):
-  """The platoon on the batch engine, as the lockstep engine would have run it: the batch engine always runs
-  the whole `duration`, so an until-settled run is cut where lockstep's stop test would have ended it
-  (asked every STOP_CHECK_TICKS on the traces so far)."""
+  """The platoon on the batch engine, as the lockstep engine would have run it (run_batch_platoons)."""
+  return run_batch_platoons(scenario, [configs], duration, until_settled, seed, mpc_solver, progress)[0]
+
+
+def run_batch_platoons(scenario, platoons: list[list[VehicleConfig]], duration: float, until_settled: bool,
+                       seed: int = 0, mpc_solver: str = "auto", progress=None) -> list:
+  """Platoons (each a list of follower configs) behind the same lead, as one batch in this process; a result
+  per platoon as the lockstep engine would have run it: the batch engine always runs the whole `duration`, so
+  an until-settled run is cut where lockstep's stop test would have ended it (asked every STOP_CHECK_TICKS
+  on the traces so far)."""
   from tools.sim.batch import PlatoonMember
   from tools.sim.batch import simulate as batch_simulate
-  if any(c.switches for c in configs):
+  if any(c.switches for configs in platoons for c in configs):
     raise ValueError("--sim-switch: the batch engine runs no sim switches; use --engine lockstep")
   try:
-    result = batch_simulate([PlatoonMember(scenario, configs, seed=seed)], duration, traces=True, workers=1,
-                            mpc_solver=mpc_solver, progress=progress).traces[0]
+    results = batch_simulate([PlatoonMember(scenario, configs, seed=seed) for configs in platoons], duration,
+                             traces=True, workers=1, mpc_solver=mpc_solver, progress=progress).traces
   except ValueError as e:   # a member the batch engine refuses
-    raise ValueError(str(e).removeprefix("member 1: ")) from None
-  return cut_where_settled(result, scenario) if until_settled else result
+    raise ValueError(str(e).removeprefix("member 1: ") if len(platoons) == 1 else str(e)) from None
+  return [cut_where_settled(r, scenario) if until_settled else r for r in results]
 
 
 def cut_where_settled(result, scenario):
@@ -273,9 +280,7 @@ def simulate(scenario_name: str, scenario, configs: list[VehicleConfig], out: Pa
   """One platoon run into the folder `out` (metrics.json, config.json, figures, report, rlogs with the
   lockstep engine, traces.parquet when `traces`): the work of `longpilot sim`, shared with `longpilot paper`.
   Returns (metrics, config, PlatoonResult)."""
-  from tools.analysis.outputs import write_json
-  from tools.analysis.report import write_report
-  from tools.analysis.string_stability import UntilSettled, platoon_metrics
+  from tools.analysis.string_stability import UntilSettled
   t0 = time.monotonic()
   if engine == "batch":
     result = run_batch(scenario, configs, duration, until_settled, seed, mpc_solver, progress)
@@ -283,13 +288,25 @@ def simulate(scenario_name: str, scenario, configs: list[VehicleConfig], out: Pa
     platoon = Platoon(scenario, configs, duration, seed=seed, log_root=out if logs else None, mpc_solver=mpc_solver)
     result = platoon.run(progress, stop=UntilSettled(scenario, DT_CTRL) if until_settled else None,
                          stop_check_ticks=STOP_CHECK_TICKS)
-  wall = time.monotonic() - t0
+  metrics, config = write_run(scenario_name, scenario, configs, out, result, duration, until_settled,
+                              time.monotonic() - t0, seed, engine, plots, traces)
+  return metrics, config, result
+
+
+def write_run(scenario_name: str, scenario, configs: list[VehicleConfig], out: Path, result, duration: float,
+              until_settled: bool, wall_s: float, seed: int = 0, engine: str = "lockstep", plots: bool = True,
+              traces: bool = False) -> tuple[dict, dict]:
+  """A finished run's outputs in `out` (metrics.json, config.json, figures and report when `plots`,
+  traces.parquet when `traces`), whichever engine drove it in `wall_s` seconds. Returns (metrics, config)."""
+  from tools.analysis.outputs import write_json
+  from tools.analysis.report import write_report
+  from tools.analysis.string_stability import platoon_metrics
   if traces:
     from tools.sim.traces import write_traces
     write_traces(result, out / "traces.parquet")
   metrics = platoon_metrics(result, scenario)
   driven = float(result.t[-1] + DT_CTRL)
-  metrics["realtime_x"] = round(driven / wall, 2)
+  metrics["realtime_x"] = round(driven / wall_s, 2)
   early = until_settled and driven < duration - 1e-9
   metrics["stopped_early"] = ("collision" if metrics["collision"] else "settled") if early else None
   write_json(out / "metrics.json", metrics)
@@ -303,7 +320,7 @@ def simulate(scenario_name: str, scenario, configs: list[VehicleConfig], out: Pa
   if plots:
     from tools.analysis.plots import all_plots
     write_report(out, metrics, config, all_plots(result, out, metrics))
-  return metrics, config, result
+  return metrics, config
 
 
 def prepare(a: argparse.Namespace):
