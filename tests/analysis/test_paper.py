@@ -105,6 +105,7 @@ def test_summary_of_a_run_with_an_unsettled_follower():
   (["--jobs", "nan"], "argument --jobs: 'nan' is not an integer"),
   (["--engine", "sumo"], "argument --engine: invalid choice: 'sumo'"),
   (["--scenario-param", "v_low=-3"], "scenario oscillation: v_low=-3 is out of range"),
+  (["--engine", "batch", "--logs"], "--logs: the batch engine writes no rlogs; use --engine lockstep"),
 ])
 def test_bad_input_is_one_line(tmp_path, capsys, args, match):
   try:
@@ -158,3 +159,65 @@ def test_experiments_cover_the_papers_table():
   assert paper.VARIANTS == {"linear": ("fork", "paper"), "mpc": ("op10s", "paper")}
   for e in EXPERIMENTS.values():
     assert e.criterion and e.claim and all(s.planner == e.planner for s in e.specs)
+
+
+def test_batch_engine_takes_the_runs_without_sim_switches():
+  """--engine batch: main runs (and side runs without a sim switch) batched, at most --jobs batches of
+  consecutive runs by code path; a side run that needs a sim switch on lockstep, one per work item."""
+  from pathlib import Path
+
+  from tools.analysis.paper import LINEAR_ELEMENTS, Task, plan_runs, split_work, task_engine
+  plan, _ = plan_runs(["actuator", "p_gain"], 2)
+  switch, override = LINEAR_ELEMENTS[0], LINEAR_ELEMENTS[1]
+  assert switch.switches and not override.switches
+  first = next(iter(plan.tasks.values()))
+  side = [plan.add(Task(first.spec, first.variant, 2, (), (e,)), f"side{i}") for i, e in enumerate((switch, override))]
+  assert [task_engine(plan.tasks[k], "batch") for k in side] == ["lockstep", "batch"]
+  assert all(task_engine(t, "lockstep") == "lockstep" for t in plan.tasks.values())
+  work = split_work(plan, list(plan.tasks), Path("/r"), 2, "batch", False)
+  assert plan.dirs[side[1]] == "actuator-weak-paper"       # "the fork's curve off" is the paper variant's main run
+  assert [(e, len(items)) for e, items in work] == [("lockstep", 1), ("batch", 4), ("batch", 4)]
+  assert work[0][1][0][0] == side[0]
+  variants = [[plan.tasks[k].overrides["plannerParams.linearVariant"] for k, *_ in items] for _, items in work[1:]]
+  assert variants == [["fork"] * 4, ["paper"] * 4]        # one code path per batch
+  assert sorted(k for _, items in work for k, *_ in items) == sorted(plan.tasks)
+  lock = split_work(plan, list(plan.tasks), Path("/r"), 2, "lockstep", False)
+  assert len(lock) == len(plan.tasks) and {e for e, _ in lock} == {"lockstep"}
+
+
+NUMBERS = ("mean_amplification", "max_amplification", "ss_index_max", "overshoot_max_mps", "overshoot_peak_max_mps",
+           "undershoot_end_max_mps", "steady_oscillation_mps", "p_term_max_mps2")
+
+
+@pytest.mark.slow
+def test_both_engines_give_the_same_verdicts_causes_and_numbers(tmp_path):
+  """A short `actuator` (it fails for the fork here, so side runs are made: the sim switch's on lockstep under
+  both engines, the next element's on the batch engine): verdicts, causes and every number agree within the
+  batch engine's documented tolerance (1e-6 m/s for the linear planner; times to the 10 ms tick)."""
+  args = ["actuator", "--followers", "1", "--jobs", "2", *SHORT]
+  assert main([*args, "--out", str(tmp_path / "lockstep"), "--engine", "lockstep"]) == 0
+  assert main([*args, "--out", str(tmp_path / "batch"), "--engine", "batch"]) == 0
+  lock, batch = (json.loads((tmp_path / e / "paper.json").read_text()) for e in ("lockstep", "batch"))
+  assert lock["engine"] == "lockstep" and batch["engine"] == "batch"
+  (el,), (eb,) = lock["experiments"], batch["experiments"]
+  assert eb["reproduced"] == el["reproduced"] and eb["measured"] == el["measured"]
+  assert not el["reproduced"] and el["variants"]["fork"]["side_runs"]       # measured here: side runs happened
+  for variant, vl in el["variants"].items():
+    vb = eb["variants"][variant]
+    assert (vb["reproduced"], vb["causes"]) == (vl["reproduced"], vl["causes"])
+    assert [(s["element"], s["status"], s["reproduced"]) for s in vb["side_runs"]] == \
+      [(s["element"], s["status"], s["reproduced"]) for s in vl["side_runs"]]
+    ran = [s for s in vb["side_runs"] if s["status"] == "run"]
+    assert ran and all(s["engine"] == ("lockstep" if s["element"] == "plan acceleration limits" else "batch")
+                       for s in ran)
+  for label, rl in el["runs"].items():
+    rb = eb["runs"][label]
+    assert rl["engine"] == "lockstep" and rb["engine"] == "batch"
+    for k in NUMBERS:
+      assert (rb[k] is None) == (rl[k] is None), (label, k)
+      if rl[k] is not None:
+        assert rb[k] == pytest.approx(rl[k], abs=1e-6), (label, k)
+    for k in ("settling_time_max_s", "duration_s"):
+      assert (rb[k] is None) == (rl[k] is None) and (rl[k] is None or abs(rb[k] - rl[k]) <= 0.0101), (label, k)
+    assert (rb["collision"], rb["all_settled"]) == (rl["collision"], rl["all_settled"])
+  assert not list((tmp_path / "batch" / "runs").rglob("rlog.zst"))

@@ -378,6 +378,11 @@ def _run_work(work: tuple) -> list[tuple]:
   return [(key, s) for (key, _, _, _), s in zip(items, summaries)]
 
 
+def code_path(task: Task) -> tuple:
+  """What makes the batch engine's code path for a run: its planner and variant (the preset: same path)."""
+  return task.spec.planner, task.overrides[VARIANT_FIELD[task.spec.planner]], task.spec.preset
+
+
 def split_work(plan: Plan, todo: list, root: Path, jobs: int, engine: str, logs: bool) -> list[tuple]:
   """The work items for the worker processes: one per lockstep run (the long ones, first) and the batch-engine
   runs in at most `jobs` batches per scenario."""
@@ -391,7 +396,7 @@ def split_work(plan: Plan, todo: list, root: Path, jobs: int, engine: str, logs:
   for keys in by_scenario.values():
     # a batch's tick costs per code path (planner and variant), hardly per vehicle: consecutive slices of the
     # runs sorted by code path keep the paths of a batch few
-    keys.sort(key=lambda k: (plan.tasks[k].spec.planner, plan.tasks[k].variant, plan.tasks[k].spec.preset))
+    keys.sort(key=lambda k: code_path(plan.tasks[k]))
     n = min(jobs, len(keys))
     bounds = [round(i * len(keys) / n) for i in range(n + 1)]
     work += [("batch", [item(k) for k in keys[a:b]]) for a, b in zip(bounds, bounds[1:])]
