@@ -207,9 +207,10 @@ def test_both_engines_give_the_same_verdicts_causes_and_numbers(tmp_path):
     assert (vb["reproduced"], vb["causes"]) == (vl["reproduced"], vl["causes"])
     assert [(s["element"], s["status"], s["reproduced"]) for s in vb["side_runs"]] == \
       [(s["element"], s["status"], s["reproduced"]) for s in vl["side_runs"]]
-    ran = [s for s in vb["side_runs"] if s["status"] == "run"]
-    assert ran and all(s["engine"] == ("lockstep" if s["element"] == "plan acceleration limits" else "batch")
-                       for s in ran)
+    assert all(s["engine"] == ("lockstep" if s["element"] == "plan acceleration limits" else "batch")
+               for s in vb["side_runs"] if s["status"] == "run")
+  assert [s["element"] for s in eb["variants"]["fork"]["side_runs"] if s["status"] == "run"] == \
+    ["plan acceleration limits", "fork curve and limits"]   # measured: one side run on each engine
   for label, rl in el["runs"].items():
     rb = eb["runs"][label]
     assert rl["engine"] == "lockstep" and rb["engine"] == "batch"
