@@ -222,3 +222,5 @@ def test_both_engines_give_the_same_verdicts_causes_and_numbers(tmp_path):
       assert (rb[k] is None) == (rl[k] is None) and (rl[k] is None or abs(rb[k] - rl[k]) <= 0.0101), (label, k)
     assert (rb["collision"], rb["all_settled"]) == (rl["collision"], rl["all_settled"])
   assert not list((tmp_path / "batch" / "runs").rglob("rlog.zst"))
+  page = (tmp_path / "batch" / "report.html").read_text()
+  assert "<th>engine</th>" in page and "(side runs on the lockstep engine)" in page

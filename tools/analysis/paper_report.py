@@ -108,12 +108,21 @@ def _badge(ok: bool | None) -> str:
   return f'<b style="color:{color}">{text}</b>'
 
 
+ENGINE_TEXT = {
+  "lockstep": "Every run goes through the full CAN path of the lockstep simulator.",
+  "batch": "The runs go through the batch engine (the lockstep engine's numeric code on arrays, equal to it within "
+           "1e-6 m/s for the linear planner, 1e-3 m/s for the MPC); side runs that need a sim switch, which the batch "
+           "engine does not run, go through the lockstep simulator (the engine column and the side runs say which).",
+}
+
+
 def write_paper_report(root: Path, paper: dict) -> Path:
   parts = []
   for e in paper["experiments"]:
-    head = "".join(f"<th>{html.escape(h)}</th>" for _, h, _ in RUN_COLUMNS)
+    head = "<th>engine</th>" + "".join(f"<th>{html.escape(h)}</th>" for _, h, _ in RUN_COLUMNS)
     rows = "".join(
       f'<tr><td style="text-align:left"><a href="{html.escape(r["out"])}/report.html">{html.escape(label)}</a></td>'
+      f'<td>{html.escape(r.get("engine", paper["engine"]))}</td>'
       + "".join(f"<td>{_cell(r[k], fmt)}</td>" for k, _, fmt in RUN_COLUMNS) + "</tr>"
       for label, r in e["runs"].items())
     settings = "".join(f"<li><b>{html.escape(k)}</b>: {html.escape(v)}</li>" for k, v in e["settings"].items())
@@ -122,7 +131,9 @@ def write_paper_report(root: Path, paper: dict) -> Path:
       side = ""
       if res["side_runs"]:
         side = "<ul>" + "".join(f"<li>without the {html.escape(c['element'])} ({html.escape(c['description'])}): "
-                                f"{_badge(c['reproduced'])}; {html.escape(c['measured'])}</li>"
+                                f"{_badge(c['reproduced'])}; {html.escape(c['measured'])}"
+                                + (f" (side runs on the {html.escape(c['engine'])} engine)" if c.get("engine") else "")
+                                + "</li>"
                                 for c in res["side_runs"]) + "</ul>"
       variants += f"<li><b>{html.escape(v)}</b>: {_badge(res['reproduced'])}. {html.escape(res['measured'])}{side}</li>"
     figs = "".join(f'<figure><img src="{html.escape(f)}" alt="{html.escape(f)}"></figure>' for f in e["figures"])
@@ -141,8 +152,8 @@ table{{border-collapse:collapse;margin:0.5em 0}}td,th{{border:1px solid #ccc;pad
 table.cmp td,table.cmp th{{text-align:left}}figure{{margin:1em 0}}img{{max-width:100%}}section{{margin-bottom:3em}}
 </style></head><body><h1>Reproducing "Significance of Low-level Controller for String Stability under ACC"</h1>
 <p>{len(paper['experiments'])} experiments, {paper['runs_total']} platoon runs of {paper['followers']} followers
-(engine {html.escape(paper['engine'])}) in {paper['runtime_s']:.0f} s. Every run goes through the full CAN path of
-the lockstep simulator; the numbers are measured, the verdicts computed from them against the criterion shown.</p>
+(engine {html.escape(paper['engine'])}) in {paper['runtime_s']:.0f} s. {ENGINE_TEXT[paper['engine']]} The numbers are
+measured, the verdicts computed from them against the criterion shown.</p>
 {''.join(parts)}</body></html>
 """
   path = root / "report.html"
