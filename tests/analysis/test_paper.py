@@ -1,5 +1,6 @@
 """`longpilot paper`: verdicts computed from the numbers by the written criteria, paper.json's schema, the
-report and figures, bad input; and each experiment's direction on a short scenario (slow)."""
+report and figures, bad input, both engines alike. Each experiment's measured direction:
+test_paper_directions.py."""
 import html
 import json
 import subprocess
