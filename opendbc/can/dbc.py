@@ -39,6 +39,12 @@ class DBCWarning(UserWarning):
   """A known opendbc quirk was accepted."""
 
 
+def quantize(x, factor: float, offset: float):
+  """SignalSpec.quantize's arithmetic as a pure function (scalars or arrays; the batch engine's kernel compiles
+  it): half-up to the raw integer, then decoded."""
+  return np.floor((x - offset) / factor + 0.5) * factor + offset
+
+
 @dataclass(frozen=True)
 class SignalSpec:
   name: str
@@ -67,7 +73,7 @@ class SignalSpec:
     floor((x - offset) / factor + 0.5)) and decoded as CANParser decodes it (raw * factor + offset), for a
     scalar or a NumPy array, with the compiled core's arithmetic. The caller keeps x within the signal's
     range (the packer raises outside it)."""
-    return np.floor((x - self.offset) / self.factor + 0.5) * self.factor + self.offset
+    return quantize(x, self.factor, self.offset)
 
   def bits(self) -> list[tuple[int, int]]:
     """(byte, bit) of every bit, lsb of the byte = 0, from the signal's msb to its lsb."""

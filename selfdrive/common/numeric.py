@@ -100,3 +100,14 @@ def sqrt(x):
 
 def isnan(x):
   return math.isnan(x) if is_scalar(x) else np.isnan(x)
+
+
+def isfinite(x):
+  return math.isfinite(x) if is_scalar(x) else np.isfinite(x)
+
+
+def f32(x):
+  """A value as it leaves a Float32 message field (log.capnp), back in float64 for the arithmetic."""
+  if isinstance(x, np.ndarray):
+    return x.astype(np.float32).astype(np.float64)
+  return float(np.float32(x))

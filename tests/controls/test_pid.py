@@ -50,8 +50,8 @@ def test_freeze_and_override_unwind():
   assert pid.i == pytest.approx(-0.2 + 0.3 / 100)
 
 
-def test_convert_applies_before_limits():
-  pid = PIDController(1.0, 0.0, pos_limit=0.6, neg_limit=-1.0, convert=lambda c: c / 3.0)
+def test_scale_applies_before_limits():
+  pid = PIDController(1.0, 0.0, pos_limit=0.6, neg_limit=-1.0, scale=3.0)
   assert pid.update(1.5, 0.0) == pytest.approx(0.5)
   assert pid.update(3.0, 0.0) == pytest.approx(0.6)
 
@@ -61,8 +61,8 @@ def test_vectorized_equals_scalar_loop():
   sp, meas, ff = rng.normal(0, 2, (3, 50, 8))
   speed = rng.uniform(0, 40, 8)
   gains = (([0, 5, 35], [1.2, 0.8, 0.5]), ([0, 35], [0.18, 0.12]))
-  vec = PIDController(*gains, k_f=1.0, pos_limit=0.6, neg_limit=-1.0, convert=lambda c: c / 3.0)
-  scal = [PIDController(*gains, k_f=1.0, pos_limit=0.6, neg_limit=-1.0, convert=lambda c: c / 3.0) for _ in range(8)]
+  vec = PIDController(*gains, k_f=1.0, pos_limit=0.6, neg_limit=-1.0, scale=3.0)
+  scal = [PIDController(*gains, k_f=1.0, pos_limit=0.6, neg_limit=-1.0, scale=3.0) for _ in range(8)]
   for k in range(50):
     v_out = vec.update(sp[k], meas[k], speed=speed, feedforward=ff[k], freeze_integrator=np.arange(8) == 3)
     s_out = [c.update(float(sp[k, j]), float(meas[k, j]), speed=float(speed[j]), feedforward=float(ff[k, j]),

@@ -29,7 +29,7 @@ KI_BP, KI_V = [0.0, 35.0], [0.18, 0.12]
 KF = 1.0
 
 # Bosch command mapping (the authors' carcontroller)
-ACCEL_GB_BP, ACCEL_GB_V = [-1.0, 0.0, 0.6], [-3.5, 0.0, 2.0]   # gb -> ACCEL_COMMAND m/s^2
+ACCEL_GB_BP, ACCEL_GB_V = (-1.0, 0.0, 0.6), (-3.5, 0.0, 2.0)   # gb -> ACCEL_COMMAND m/s^2
 GAS_GB_BP, GAS_GB_V = [0.0, 0.6], [0.0, 2000.0]                # gb -> GAS_COMMAND
 GAS_INACTIVE = -30000
 

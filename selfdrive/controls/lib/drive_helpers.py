@@ -3,11 +3,11 @@ from __future__ import annotations
 
 from selfdrive.common.numeric import interp, where
 
-A_CRUISE_MAX_BP = [0.0, 6.4, 22.5, 40.0]   # m/s
-A_CRUISE_MAX_V = [1.2, 1.2, 0.65, 0.4]     # m/s^2
-A_CRUISE_MAX_V_FOLLOWING = [1.6, 1.6, 0.65, 0.4]
-A_CRUISE_MIN_BP = [0.0, 5.0, 10.0, 20.0, 40.0]
-A_CRUISE_MIN_V = [-1.0, -0.8, -0.67, -0.5, -0.3]
+A_CRUISE_MAX_BP = (0.0, 6.4, 22.5, 40.0)   # m/s
+A_CRUISE_MAX_V = (1.2, 1.2, 0.65, 0.4)     # m/s^2
+A_CRUISE_MAX_V_FOLLOWING = (1.6, 1.6, 0.65, 0.4)
+A_CRUISE_MIN_BP = (0.0, 5.0, 10.0, 20.0, 40.0)
+A_CRUISE_MIN_V = (-1.0, -0.8, -0.67, -0.5, -0.3)
 
 ACCEL_HARD_MIN = -3.5   # m/s^2, Bosch ACCEL_COMMAND range
 ACCEL_HARD_MAX = 2.0

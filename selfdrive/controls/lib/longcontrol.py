@@ -10,7 +10,7 @@ from enum import IntEnum
 
 from selfdrive.common.numeric import clip, interp, logical_not, maximum, minimum, param, table, where
 from selfdrive.common.realtime import DT_CTRL
-from selfdrive.controls.lib.pid import PIDController
+from selfdrive.controls.lib.pid import PIDController, pid_step
 from selfdrive.controls.lib.planners.base import PLAN_DT, interpolate_plan
 
 
@@ -54,6 +54,55 @@ def v_pid_linear(v_pid, v_ego, v_target, a_max, a_min, dt, overshoot_allowance):
   return clip(v_target, v_pid + a_min * dt, v_pid + a_max * dt)
 
 
+PID_RATE = 1.0 / DT_CTRL   # Hz: LongControl's PID runs every control step
+PID_I_RATE, PID_I_UNWIND_RATE = 1.0 / PID_RATE, 0.3 / PID_RATE   # as PIDController(rate=PID_RATE) has them
+
+
+def long_control_step(state, v_pid_prev, i_prev, last_gb, active, v_ego, brake_pressed, gas_pressed, standstill,
+                      cruise_standstill, v_target, a_target, v_start, a_start, a_min, a_max, plan_age,
+                      use_alg2, use_feedforward, stopping_control, S, overshoot_allowance, kp_bp, kp_v, ki_bp, ki_v,
+                      k_f, gas_bp, gas_v, brake_bp, brake_v, min_speed_can):
+  """One 100 Hz step as a pure function (scalars or arrays; the batch engine's kernel compiles it): the state
+  (LongCtrlState, v_pid, the PID's integrator, the last gb) in, -> (gb, control, p, i, f, v_pid, a_pid, state).
+  plan_age: s since the plan was made (t - t_hat); the tables are (BP, V) pairs as numeric.interp takes them."""
+  gas_max = interp(v_ego, gas_bp, gas_v)
+  brake_max = interp(v_ego, brake_bp, brake_v)
+  output_gb = last_gb
+  state = long_control_state_trans(active, state, v_ego, v_target, v_pid_prev, output_gb, brake_pressed,
+                                   cruise_standstill)
+  v_ego_pid = maximum(v_ego, min_speed_can)  # CAN reads 0 below min speed: avoid jumps
+
+  if use_alg2:
+    dt = clip(plan_age, 0.0, PLAN_DT)
+    v_pid, a_pid = interpolate_plan(v_start, a_start, a_target, dt, PLAN_DT)
+  else:
+    v_pid = v_pid_linear(v_pid_prev, v_ego_pid, v_target, a_max, a_min, DT_CTRL, overshoot_allowance)
+    a_pid = 0.0 * v_pid
+  feedforward = a_pid if use_feedforward else 0.0 * a_pid
+
+  in_pid = (state == PID) & logical_not(gas_pressed)
+  stopping = (state == STOPPING) & logical_not(gas_pressed)
+  starting = (state == STARTING) & logical_not(gas_pressed)
+  prevent_overshoot = (not stopping_control) & (v_ego < 1.5) & (v_target < 0.7)
+  pid_p, pid_i, pid_f, pid_gb = pid_step(i_prev, v_pid - v_ego_pid, interp(v_ego_pid, kp_bp, kp_v),
+                                         interp(v_ego_pid, ki_bp, ki_v), k_f, feedforward, gas_max, -brake_max,
+                                         PID_I_RATE, PID_I_UNWIND_RATE, S, prevent_overshoot, False)
+  pid_gb = where(prevent_overshoot, minimum(pid_gb, 0.0), pid_gb)
+
+  stop_gb = where(logical_not(standstill) | (output_gb > -BRAKE_STOPPING_TARGET),
+                  output_gb - STOPPING_BRAKE_RATE * DT_CTRL, output_gb)
+  stop_gb = clip(stop_gb, -brake_max, gas_max)
+  start_gb = where(output_gb < -BRAKE_THRESHOLD_TO_PID, output_gb + STARTING_BRAKE_RATE * DT_CTRL, output_gb)
+  gb = where(in_pid, pid_gb, where(stopping, stop_gb, where(starting, start_gb, 0.0 * output_gb)))
+
+  zero = 0.0 * gb
+  p, i, f = where(in_pid, pid_p, zero), where(in_pid, pid_i, zero), where(in_pid, pid_f, zero)
+  # Outside pid the controller is reset: v_pid follows the car, the integrator is empty.
+  v_pid = where(in_pid, v_pid, where(stopping | starting, v_ego, v_ego_pid))
+  control = where(in_pid, p + i + f, gb * S)
+  return gb, control, p, i, f, v_pid, where(in_pid, a_pid, zero), state
+
+
 @dataclass
 class LongControlOutput:
   gb: object          # gas/brake in [-1, 1], brake negative
@@ -85,8 +134,8 @@ class LongControl:
     self.use_feedforward = str(CP.controller) == "pif"
     self.S = param(CP.computeGbScale)
     self.overshoot_allowance = param(tuning.overshootAllowance)
-    self.pid = PIDController(table(tuning.kpBP, tuning.kpV), table(tuning.kiBP, tuning.kiV),
-                             k_f=param(tuning.kf), rate=1.0 / DT_CTRL, convert=self.compute_gb)
+    self.kp, self.ki = table(tuning.kpBP, tuning.kpV), table(tuning.kiBP, tuning.kiV)
+    self.pid = PIDController(self.kp, self.ki, k_f=param(tuning.kf), rate=PID_RATE, scale=self.S)
     self.gas_max = table(CP.gasMaxBP, CP.gasMaxV)
     self.brake_max = table(CP.brakeMaxBP, CP.brakeMaxV)
     self.min_speed_can = param(CP.minSpeedCan)
@@ -95,52 +144,19 @@ class LongControl:
     self.v_pid = v_ego
     self.last_output_gb = 0.0
 
-  def compute_gb(self, control):
-    """gb = control / S (the paper's compute_gb)."""
-    return control / self.S
-
   def reset(self, v_pid) -> None:
     self.pid.reset()
     self.v_pid = v_pid
 
   def update(self, active, v_ego, brake_pressed, gas_pressed, standstill, cruise_standstill,
              v_target, a_target, v_start, a_start, a_min, a_max, plan_age) -> LongControlOutput:
-    """One 100 Hz step. plan_age: s since the plan was made (t - t_hat)."""
-    gas_max = interp(v_ego, *self.gas_max)
-    brake_max = interp(v_ego, *self.brake_max)
-    output_gb = self.last_output_gb
-    self.state = long_control_state_trans(active, self.state, v_ego, v_target, self.v_pid, output_gb,
-                                          brake_pressed, cruise_standstill)
-    v_ego_pid = maximum(v_ego, self.min_speed_can)  # CAN reads 0 below min speed: avoid jumps
-
-    if self.use_alg2:
-      dt = clip(plan_age, 0.0, PLAN_DT)
-      v_pid, a_pid = interpolate_plan(v_start, a_start, a_target, dt, PLAN_DT)
-    else:
-      v_pid = v_pid_linear(self.v_pid, v_ego_pid, v_target, a_max, a_min, DT_CTRL, self.overshoot_allowance)
-      a_pid = 0.0 * v_pid
-    feedforward = a_pid if self.use_feedforward else 0.0 * a_pid
-
-    in_pid = (self.state == PID) & logical_not(gas_pressed)
-    stopping = (self.state == STOPPING) & logical_not(gas_pressed)
-    starting = (self.state == STARTING) & logical_not(gas_pressed)
-    self.pid.pos_limit, self.pid.neg_limit = gas_max, -brake_max
-    prevent_overshoot = (not self.stopping_control) & (v_ego < 1.5) & (v_target < 0.7)
-    pid_gb = self.pid.update(v_pid, v_ego_pid, speed=v_ego_pid, feedforward=feedforward,
-                             freeze_integrator=prevent_overshoot)
-    pid_gb = where(prevent_overshoot, minimum(pid_gb, 0.0), pid_gb)
-
-    stop_gb = where(logical_not(standstill) | (output_gb > -BRAKE_STOPPING_TARGET),
-                    output_gb - STOPPING_BRAKE_RATE * DT_CTRL, output_gb)
-    stop_gb = clip(stop_gb, -brake_max, gas_max)
-    start_gb = where(output_gb < -BRAKE_THRESHOLD_TO_PID, output_gb + STARTING_BRAKE_RATE * DT_CTRL, output_gb)
-    gb = where(in_pid, pid_gb, where(stopping, stop_gb, where(starting, start_gb, 0.0 * output_gb)))
-
-    zero = 0.0 * gb
-    p, i, f = (where(in_pid, self.pid.p, zero), where(in_pid, self.pid.i, zero), where(in_pid, self.pid.f, zero))
-    # Outside pid the controller is reset: v_pid follows the car, the integrator is empty.
-    self.pid.i = i
-    self.v_pid = where(in_pid, v_pid, where(stopping | starting, v_ego, v_ego_pid))
+    """One 100 Hz step (long_control_step on this object's state). plan_age: s since the plan was made."""
+    pid = self.pid
+    gb, control, p, i, f, self.v_pid, a_pid, self.state = long_control_step(
+      self.state, self.v_pid, pid.i, self.last_output_gb, active, v_ego, brake_pressed, gas_pressed, standstill,
+      cruise_standstill, v_target, a_target, v_start, a_start, a_min, a_max, plan_age, self.use_alg2,
+      self.use_feedforward, self.stopping_control, self.S, self.overshoot_allowance, *self.kp, *self.ki, pid.k_f,
+      *self.gas_max, *self.brake_max, self.min_speed_can)
+    pid.p, pid.i, pid.f = p, i, f
     self.last_output_gb = gb
-    control = where(in_pid, p + i + f, gb * self.S)
-    return LongControlOutput(gb, control, p, i, f, self.v_pid, where(in_pid, a_pid, zero), self.state)
+    return LongControlOutput(gb, control, p, i, f, self.v_pid, a_pid, self.state)

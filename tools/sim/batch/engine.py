@@ -35,6 +35,7 @@ from selfdrive.car.honda.carstate import KPH_TO_MS, STANDSTILL_SPEED, speed_filt
 from selfdrive.car.honda.hondacan import gb_to_accel_command
 from selfdrive.car.honda.radar_interface import MAX_RANGE_M, MAX_REL_SPEED
 from selfdrive.car.honda.values import CAR, DBC, RADAR_DBC
+from selfdrive.common.numeric import f32
 from selfdrive.common.realtime import DT_CTRL
 from selfdrive.controls.lib.longcontrol import LongControl
 from selfdrive.controls.lib.planners import make_planner
@@ -55,13 +56,6 @@ _track = _radar.message("LEAD_TRACK_0")
 DIST_SIG, SPEED_SIG = _track.signal("LONG_DIST"), _track.signal("REL_SPEED")   # REL_ACCEL: read by no planner
 assert all(_civic.message("WHEEL_SPEEDS").signal(f"WHEEL_SPEED_{w}").factor == WHEEL_SIG.factor
            for w in ("FR", "RL", "RR")), "the batch engine quantizes all four wheels alike"
-
-
-def f32(x):
-  """A value as it leaves a Float32 message field (log.capnp), back in float64 for the arithmetic."""
-  if isinstance(x, np.ndarray):
-    return x.astype(np.float32).astype(np.float64)
-  return float(np.float32(x))
 
 
 # the lockstep trace fields (tools/sim/lockstep.py TRACE_FIELDS) the engine records, by name
@@ -95,7 +89,7 @@ class Chunk:
   """`layout`'s platoons from t = 0 for n_ticks ticks. step() runs one tick; the public arrays are the state."""
 
   def __init__(self, layout: Layout, lead_profiles: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
-               n_ticks: int, mpc_solver: str = "auto", record: bool = False, noise: dict | None = None):
+               n_ticks: int, mpc_solver: str = "auto", record: bool = False, noise: tuple | None = None):
     self.L, n, P = layout, layout.n, len(layout.members)
     self.n_ticks, self.k = n_ticks, 0
     # the leads at each tick's start: (n_ticks, U) for the U distinct profiles, lead_of[b] = platoon b's
@@ -219,7 +213,7 @@ class Chunk:
     v_rel = self.VE[ahead] - self.V
     seen = np.ones(self.L.n, bool)
     if self.noise is not None:
-      drop, dn, vn = self.noise_draws(k // RADAR_PERIOD)
+      drop, dn, vn = (draws[k // RADAR_PERIOD] for draws in self.noise)
       seen &= ~drop
       d, v_rel = d + dn, v_rel + vn
     seen &= (d >= 0.0) & (d <= MAX_RANGE_M)
@@ -235,9 +229,6 @@ class Chunk:
     return SimpleNamespace(status=point, dRel=np.where(point, f32(d_q), zero),
                            vLead=np.where(point, f32(v_lead), zero), aLeadK=np.where(point, f32(self.trk_a), zero),
                            aLeadTau=np.where(point, f32(self.trk_tau), zero))
-
-  def noise_draws(self, scan: int):
-    raise NotImplementedError   # set by the runner when a member has radar noise
 
   def _plannerd(self, g: Group, t: float, v_ego32, a_ego32, cruise, lead) -> None:
     take = g.take

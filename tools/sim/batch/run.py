@@ -14,10 +14,11 @@ from __future__ import annotations
 import math
 import os
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from selfdrive.common.numeric import isfinite, logical_not, maximum, minimum, where
 from selfdrive.common.realtime import DT_CTRL
 from tools.sim.batch.engine import Chunk
 from tools.sim.batch.members import Layout, PlatoonMember, check_member
@@ -25,6 +26,7 @@ from tools.sim.simulated_civic import RADAR_PERIOD
 
 DEFAULT_CHUNK_VEHICLES = 8192   # per-op overhead (~1-3 us a NumPy call) amortized; measured best of 2k-32k
 MIN_SPEED_FOR_TIME_GAP = 1.0
+KERNELS = ("auto", "numba", "numpy")
 METRIC_FIELDS = ("max_abs_dv_mps", "amplification", "min_spacing_m", "min_time_gap_s", "overshoot_peak_mps",
                  "undershoot_end_mps", "collision", "diverged")
 
@@ -61,18 +63,26 @@ class Accumulator:
     self.v_last = np.zeros(n)
 
   def add(self, k: int, v: np.ndarray, gap: np.ndarray) -> None:
-    t = k * DT_CTRL
-    after = t >= self.t0
-    self.v_k0 = np.where(k == self.k0, v, self.v_k0)
-    self.v_k1 = np.where(k == self.k0 + 1, v, self.v_k1)
-    np.maximum(self.v_max, np.where(after, v, -np.inf), out=self.v_max)
-    np.minimum(self.v_min, np.where(after, v, np.inf), out=self.v_min)
-    np.minimum(self.v_min_tail, np.where(t >= self.t_end, v, np.inf), out=self.v_min_tail)
-    np.minimum(self.gap_min, gap, out=self.gap_min)
-    with np.errstate(invalid="ignore", divide="ignore"):
-      np.minimum(self.tg_min, np.where(v > MIN_SPEED_FOR_TIME_GAP, gap / v, np.inf), out=self.tg_min)
-    self.diverged |= ~np.isfinite(v) | ~np.isfinite(gap)
+    (self.v_k0, self.v_k1, self.v_max, self.v_min, self.v_min_tail, self.gap_min, self.tg_min,
+     self.diverged) = metric_step(k, v, gap, self.t0, self.k0, self.t_end, self.v_k0, self.v_k1, self.v_max, self.v_min,
+                                  self.v_min_tail, self.gap_min, self.tg_min, self.diverged)
     self.v_last = v
+
+  def arrays(self) -> tuple:
+    """The running extremes in metric_step's order, for the compiled kernel to update in place."""
+    return (self.v_k0, self.v_k1, self.v_max, self.v_min, self.v_min_tail, self.gap_min, self.tg_min, self.diverged,
+            self.v_last)
+
+
+def metric_step(k, v, gap, t0, k0, t_end, v_k0, v_k1, v_max, v_min, v_min_tail, gap_min, tg_min, diverged):
+  """One tick of the running extremes (scalars or arrays; the kernel compiles it): v at the samples around t0,
+  v's extremes from t0 on and from t_end on, the smallest gap and time gap, non-finite states."""
+  t = k * DT_CTRL
+  after = t >= t0
+  return (where(k == k0, v, v_k0), where(k == k0 + 1, v, v_k1), maximum(v_max, where(after, v, -math.inf)),
+          minimum(v_min, where(after, v, math.inf)), minimum(v_min_tail, where(t >= t_end, v, math.inf)),
+          minimum(gap_min, gap), minimum(tg_min, where(v > MIN_SPEED_FOR_TIME_GAP, gap / v, math.inf)),
+          diverged | logical_not(isfinite(v)) | logical_not(isfinite(gap)))
 
 
 @dataclass
@@ -83,6 +93,7 @@ class BatchResult:
   diverged: list[bool]
   traces: list | None              # [member] PlatoonResult when traces=True
   vehicle_steps: int
+  kernels: list[str] = field(default_factory=list)   # per chunk: "numba" (compiled) or "numpy" (engine.Chunk)
 
 
 def _chunks(members: list[PlatoonMember], chunk_vehicles: int) -> list[list[int]]:
@@ -98,9 +109,28 @@ def _chunks(members: list[PlatoonMember], chunk_vehicles: int) -> list[list[int]
   return out
 
 
+def chunk_kernel(cps: list[list], traces: bool, kernel: str) -> str:
+  """Which tick runs a chunk: "numba" (the compiled kernel: linear planners, no traces) or "numpy" (engine.Chunk:
+  every planner, traces). kernel="auto" takes the compiled one where it applies; "numba" insists (ValueError
+  naming what it does not cover); "numpy" never compiles."""
+  if kernel not in KERNELS:
+    raise ValueError(f"kernel: {kernel!r}; expected one of {', '.join(KERNELS)}")
+  if kernel == "numpy":
+    return "numpy"
+  why = "traces (traces=True)" if traces else next(
+    (f"member {b}, follower {i}: planner {cp.planner}" for b, member in enumerate(cps, start=1)
+     for i, cp in enumerate(member, start=1) if str(cp.planner) != "linear"), None)
+  if why is None:
+    return "numba"
+  if kernel == "numba":
+    raise ValueError(f"kernel 'numba' covers linear planners without traces, not {why}: use kernel='auto' or 'numpy'")
+  return "numpy"
+
+
 def run_chunk(members: list[PlatoonMember], cps: list[list], n_ticks: int, traces: bool = False,
-              mpc_solver: str = "auto", progress=None) -> tuple[list[list[dict]], list | None]:
-  """Run one chunk in this process: (metrics [member][follower], traces [member] or None)."""
+              mpc_solver: str = "auto", progress=None, kernel: str = "numpy") -> tuple[list[list[dict]], list | None]:
+  """Run one chunk in this process: (metrics [member][follower], traces [member] or None). kernel: "numba" or
+  "numpy" (as chunk_kernel chose)."""
   layout = Layout(members, cps)
   profiles_by_id: dict[int, tuple] = {}
   profiles = []
@@ -109,21 +139,24 @@ def run_chunk(members: list[PlatoonMember], cps: list[list], n_ticks: int, trace
     if key not in profiles_by_id:
       profiles_by_id[key] = lead_profile(m.scenario, n_ticks)
     profiles.append(profiles_by_id[key])
-  chunk = Chunk(layout, profiles, n_ticks, mpc_solver, record=traces)
-  _attach_noise(chunk, layout, n_ticks)
+  chunk = Chunk(layout, profiles, n_ticks, mpc_solver, record=traces, noise=_noise(layout, n_ticks))
   windows = [disturbance_window(m.scenario) for m in members]
   t0 = np.array([windows[b][0] for b in layout.platoon])
   t_end = np.array([min(windows[b][1], n_ticks * DT_CTRL) for b in layout.platoon])
   acc = Accumulator(layout.n, t0, t_end, n_ticks - 1)
   lead_acc = Accumulator(len(members), np.array([w[0] for w in windows]),
                          np.array([min(w[1], n_ticks * DT_CTRL) for w in windows]), n_ticks - 1)
-  with np.errstate(invalid="ignore", over="ignore"):
-    for k in range(n_ticks):
-      lead_acc.add(k, chunk.lead_state(k)[1], np.full(len(members), np.inf))
-      acc.add(k, chunk.V, chunk.gap())
-      chunk.step()
-      if progress is not None and k % 100 == 0:
-        progress((k + 1) / n_ticks)
+  if kernel == "numba":
+    from tools.sim.batch.kernel import run_chunk_compiled
+    run_chunk_compiled(chunk, acc, lead_acc)
+  else:
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+      for k in range(n_ticks):
+        lead_acc.add(k, chunk.lead_state(k)[1], np.full(len(members), np.inf))
+        acc.add(k, chunk.V, chunk.gap())
+        chunk.step()
+        if progress is not None and k % 100 == 0:
+          progress((k + 1) / n_ticks)
   if progress is not None:
     progress(1.0)
   with np.errstate(invalid="ignore", over="ignore"):
@@ -160,14 +193,15 @@ def _metrics(layout: Layout, acc: Accumulator, lead_acc: Accumulator, chunk: Chu
   return out
 
 
-def _attach_noise(chunk: Chunk, layout: Layout, n_ticks: int) -> None:
-  """Radar noise per member from its own generator (seed): the same draws however the batch is chunked."""
+def _noise(layout: Layout, n_ticks: int) -> tuple | None:
+  """Radar noise per member from its own generator (seed): the same draws however the batch is chunked.
+  (drop, distance m, speed m/s), each (scans, vehicles); None when no member has any."""
   cfgs = layout.configs
   sd = np.array([c.radar.noise_dist_m for c in cfgs])
   sv = np.array([c.radar.noise_speed_mps for c in cfgs])
   p = np.array([c.radar.dropout for c in cfgs])
   if not (sd.any() or sv.any() or p.any()):
-    return
+    return None
   n_scans = n_ticks // RADAR_PERIOD + 1
   drops, dn, vn = np.zeros((n_scans, layout.n), bool), np.zeros((n_scans, layout.n)), np.zeros((n_scans, layout.n))
   for b, m in enumerate(layout.members):
@@ -178,8 +212,7 @@ def _attach_noise(chunk: Chunk, layout: Layout, n_ticks: int) -> None:
     drops[:, cols] = u < p[cols]
     dn[:, cols] = g[:, :, 0] * sd[cols]
     vn[:, cols] = g[:, :, 1] * sv[cols]
-  chunk.noise = True
-  chunk.noise_draws = lambda scan: (drops[scan], dn[scan], vn[scan])
+  return drops, dn, vn
 
 
 def _platoon_results(layout: Layout, chunk: Chunk, windows, n_ticks: int) -> list:
@@ -197,14 +230,15 @@ def _platoon_results(layout: Layout, chunk: Chunk, windows, n_ticks: int) -> lis
 
 
 def _worker(args):
-  members, cps, n_ticks, traces, mpc_solver = args
-  return run_chunk(members, cps, n_ticks, traces, mpc_solver)
+  return run_chunk(*args)
 
 
 def simulate(members: list[PlatoonMember], duration_s: float, traces: bool = False, workers: int | None = None,
-             chunk_vehicles: int = DEFAULT_CHUNK_VEHICLES, mpc_solver: str = "auto", progress=None) -> BatchResult:
+             chunk_vehicles: int = DEFAULT_CHUNK_VEHICLES, mpc_solver: str = "auto", progress=None,
+             kernel: str = "auto") -> BatchResult:
   """Every member for duration_s. Checks every member first (ValueError naming member, follower and field).
-  workers: processes (default: every core; 1 = this process)."""
+  workers: processes (default: every core; 1 = this process). kernel: "auto", "numba" or "numpy" (chunk_kernel);
+  BatchResult.kernels says which ran each chunk."""
   if not members:
     raise ValueError("no members: give at least one PlatoonMember")
   if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s) and duration_s > 0):
@@ -214,14 +248,21 @@ def simulate(members: list[PlatoonMember], duration_s: float, traces: bool = Fal
   n_ticks = int(round(duration_s / DT_CTRL))
   chunks = _chunks(members, chunk_vehicles)
   workers = min(workers or os.cpu_count() or 1, len(chunks))
-  jobs = [([members[b] for b in c], [cps[b] for b in c], n_ticks, traces, mpc_solver) for c in chunks]
-  if workers <= 1:
-    results = [run_chunk(*job, progress=progress if len(jobs) == 1 else None) for job in jobs]
-  else:
-    with ProcessPoolExecutor(workers) as pool:
-      results = list(pool.map(_worker, jobs))
+  kinds = [chunk_kernel([cps[b] for b in c], traces, kernel) for c in chunks]
+  jobs = [([members[b] for b in c], [cps[b] for b in c], n_ticks, traces, mpc_solver, None, kind)
+          for c, kind in zip(chunks, kinds)]
+  # compiled chunks run here, one after the other, each over every core (prange); NumPy chunks in processes
+  pooled = [c for c, kind in enumerate(kinds) if kind == "numpy"]
+  results: list = [None] * len(jobs)
+  if workers > 1 and len(pooled) > 1:
+    with ProcessPoolExecutor(min(workers, len(pooled))) as pool:
+      for c, r in zip(pooled, pool.map(_worker, [jobs[c] for c in pooled])):
+        results[c] = r
+  for c, job in enumerate(jobs):
+    if results[c] is None:
+      results[c] = run_chunk(*job[:5], progress if len(jobs) == 1 else None, job[6])
   metrics = [mb for r in results for mb in r[0]]
   trace_list = [tb for r in results for tb in r[1]] if traces else None
   return BatchResult(members, metrics, [any(f["collision"] for f in mb) for mb in metrics],
                      [any(f["diverged"] for f in mb) for mb in metrics], trace_list,
-                     n_ticks * sum(len(m.followers) for m in members))
+                     n_ticks * sum(len(m.followers) for m in members), kinds)

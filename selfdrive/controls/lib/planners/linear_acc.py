@@ -26,20 +26,20 @@ from selfdrive.controls.lib.drive_helpers import accel_limits
 from selfdrive.controls.lib.planners.base import Plan
 
 # The fork's cruise limits (acc_cam), over v_ego
-FORK_CRUISE_BP = [0.0, 5.0, 10.0, 20.0, 40.0]                 # m/s
-FORK_A_CRUISE_MIN_V = [-1.0, -0.8, -0.67, -0.5, -0.30]        # m/s^2
-FORK_A_CRUISE_MAX_V = [1.0, 1.0, 0.8, 0.5, 0.30]              # m/s^2
+FORK_CRUISE_BP = (0.0, 5.0, 10.0, 20.0, 40.0)                 # m/s
+FORK_A_CRUISE_MIN_V = (-1.0, -0.8, -0.67, -0.5, -0.30)        # m/s^2
+FORK_A_CRUISE_MAX_V = (1.0, 1.0, 0.8, 0.5, 0.30)              # m/s^2
 # lead acceleration: only braking counts, beyond a 0.5 m/s^2 noise threshold; ignored at standstill
 A_LEAD_NOISE = 0.5                                            # m/s^2
-A_LEAD_LOW_SPEED_BP, A_LEAD_LOW_SPEED_V = [0.0, 10.0], [0.0, 1.0]
+A_LEAD_LOW_SPEED_BP, A_LEAD_LOW_SPEED_V = (0.0, 10.0), (0.0, 1.0)
 A_LEAD_CONTR_GAIN = 0.8
 V_COAST_SHIFT_TIME = 1.0                                      # s
 # positive limit: coasting above v_coast; otherwise cruise + a correction for a faster/slower lead
 A_COAST_MIN = -1.0                                            # m/s^2, never coast harder
 COAST_D_OFFSET = 4.0                                          # m, d_oc = s_des / 2 - 4
-A_CORR_BY_SPEED_BP, A_CORR_BY_SPEED_V = [0.0, 5.0, 20.0], [0.4, 0.4, 0.0]
+A_CORR_BY_SPEED_BP, A_CORR_BY_SPEED_V = (0.0, 5.0, 20.0), (0.4, 0.4, 0.0)
 # negative limit: the decel that stops 1 m behind the lead at 1 m/s slower, plus a margin
-DECEL_OFFSET_BP, DECEL_OFFSET_V = [0.0, 4.0, 15.0, 30.0, 40.0], [-0.3, -0.5, -0.5, -0.4, -0.3]
+DECEL_OFFSET_BP, DECEL_OFFSET_V = (0.0, 4.0, 15.0, 30.0, 40.0), (-0.3, -0.5, -0.5, -0.4, -0.3)
 CRITICAL_D_OFFSET, CRITICAL_V_OFFSET = 1.0, 1.0               # m, m/s
 TARGET_ABOVE_EGO = 0.5                                        # m/s: v_target this far above v_ego keeps cruise a_min
 A_SAT = (-10.0, 5.0)                                          # m/s^2, arbitrary bounds of both limits
@@ -127,6 +127,21 @@ def linear_plan(variant, d_rel, v_lead, a_lead, has_lead, v_ego, v_pid, v_cruise
   return v_target, a_min, a_max
 
 
+def linear_acc_update(variant, v_ego, v_ref, cruise_speed, d_rel, v_lead, a_lead, has_lead, delta, tau, l_bp, l_v,
+                      p_bp, p_v, max_runaway, default_cruise, dt):
+  """LinearAccPlanner.update's numbers as a pure function: -> (v_target, a_target, v_start, a_start, a_min, a_max).
+  v_ref: the PID setpoint of the last control step (or v_ego); cruise_speed: cruiseState.speed (0: the default).
+
+  a_target is the mean rate at which Algorithm 1 moves v_pid toward v_target over the next planner step,
+  clip((v_target - v_ref) / dt_hat, a_min, a_max): informational, PI has no feedforward. The plan starts at
+  v_start = v_ref."""
+  v_cruise = where(cruise_speed > 0, cruise_speed, default_cruise)
+  v_target, a_min, a_max = linear_plan(variant, d_rel, v_lead, a_lead, has_lead, v_ego, v_ref, v_cruise, delta, tau,
+                                       l_bp, l_v, p_bp, p_v, max_runaway)
+  a_target = clip((v_target - v_ref) / dt, a_min, a_max)
+  return v_target, a_target, v_ref, a_target, a_min, a_max
+
+
 class LinearAccPlanner:
   source = "linear"
 
@@ -145,18 +160,11 @@ class LinearAccPlanner:
     self.dt = param(CP.radarTimeStep)
 
   def update(self, car_state, lead, t: float, v_pid=None) -> Plan:
-    """v_pid: the PID setpoint of the last control step (controlsState.vPid); None = v_ego.
-
-    a_target is the mean rate at which Algorithm 1 moves v_pid toward v_target over the next planner
-    step, clip((v_target - v_pid) / dt_hat, a_min, a_max): informational, PI has no feedforward.
-    The plan starts at v_start = v_pid."""
+    """v_pid: the PID setpoint of the last control step (controlsState.vPid); None = v_ego (linear_acc_update)."""
     t0 = time.perf_counter()
     v_ego = car_state.vEgo
-    v_ref = v_ego if v_pid is None else v_pid
-    v_cruise = where(car_state.cruiseState.speed > 0, car_state.cruiseState.speed, self.default_cruise)
-    v_target, a_min, a_max = linear_plan(self.variant, lead.dRel, lead.vLead, lead.aLeadK, lead.status, v_ego, v_ref,
-                                         v_cruise, self.delta, self.tau, *self.l_table, *self.p_table,
-                                         self.max_runaway)
-    a_target = clip((v_target - v_ref) / self.dt, a_min, a_max)
-    return Plan(v_target, a_target, v_ref, a_target, self.source, time.perf_counter() - t0,
-                lead.status, a_min, a_max)
+    v_target, a_target, v_start, a_start, a_min, a_max = linear_acc_update(
+      self.variant, v_ego, v_ego if v_pid is None else v_pid, car_state.cruiseState.speed, lead.dRel, lead.vLead,
+      lead.aLeadK, lead.status, self.delta, self.tau, *self.l_table, *self.p_table, self.max_runaway,
+      self.default_cruise, self.dt)
+    return Plan(v_target, a_target, v_start, a_start, self.source, time.perf_counter() - t0, lead.status, a_min, a_max)
