@@ -163,7 +163,9 @@ def _sources(fns: set) -> list[str]:
 def kernel(fn=None, **options):
   """Decorator: numba.njit(cache=True, error_model="numpy", ...) of a kernel, after registering every pure function
   it calls (and they call) as compilable (register_jitable): the control core compiles from its one source.
-  A kernel calls only kernels defined above it (so that its tree is known here).
+  A kernel calls only kernels defined above it (so that its tree is known here). Pass gain tables to the pure
+  functions as tuples, not arrays: a call with an array costs two atomic reference counts per array (numba's
+  IR-level inlining, which would avoid them, gave wrong numbers here: not used).
 
   numba's cache checks only the kernel's own file; here the cache is stamped with the content of every file the
   tree's code comes from (and numba's / NumPy's versions), so editing longcontrol.py recompiles rather than running

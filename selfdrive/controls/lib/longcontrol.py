@@ -60,13 +60,14 @@ PID_I_RATE, PID_I_UNWIND_RATE = 1.0 / PID_RATE, 0.3 / PID_RATE   # as PIDControl
 
 def long_control_step(state, v_pid_prev, i_prev, last_gb, active, v_ego, brake_pressed, gas_pressed, standstill,
                       cruise_standstill, v_target, a_target, v_start, a_start, a_min, a_max, plan_age,
-                      use_alg2, use_feedforward, stopping_control, S, overshoot_allowance, kp_bp, kp_v, ki_bp, ki_v,
-                      k_f, gas_bp, gas_v, brake_bp, brake_v, min_speed_can):
+                      use_alg2, use_feedforward, stopping_control, S, overshoot_allowance, kp, ki, k_f, gas_max_table,
+                      brake_max_table, min_speed_can):
   """One 100 Hz step as a pure function (scalars or arrays; the batch engine's kernel compiles it): the state
   (LongCtrlState, v_pid, the PID's integrator, the last gb) in, -> (gb, control, p, i, f, v_pid, a_pid, state).
-  plan_age: s since the plan was made (t - t_hat); the tables are (BP, V) pairs as numeric.interp takes them."""
-  gas_max = interp(v_ego, gas_bp, gas_v)
-  brake_max = interp(v_ego, brake_bp, brake_v)
+  plan_age: s since the plan was made (t - t_hat); kp, ki and the gas / brake limits are (BP, V) tables as
+  numeric.interp takes them. (At most 30 parameters: CPython passes more as *args, which numba cannot inline.)"""
+  gas_max = interp(v_ego, gas_max_table[0], gas_max_table[1])
+  brake_max = interp(v_ego, brake_max_table[0], brake_max_table[1])
   output_gb = last_gb
   state = long_control_state_trans(active, state, v_ego, v_target, v_pid_prev, output_gb, brake_pressed,
                                    cruise_standstill)
@@ -84,8 +85,8 @@ def long_control_step(state, v_pid_prev, i_prev, last_gb, active, v_ego, brake_p
   stopping = (state == STOPPING) & logical_not(gas_pressed)
   starting = (state == STARTING) & logical_not(gas_pressed)
   prevent_overshoot = (not stopping_control) & (v_ego < 1.5) & (v_target < 0.7)
-  pid_p, pid_i, pid_f, pid_gb = pid_step(i_prev, v_pid - v_ego_pid, interp(v_ego_pid, kp_bp, kp_v),
-                                         interp(v_ego_pid, ki_bp, ki_v), k_f, feedforward, gas_max, -brake_max,
+  pid_p, pid_i, pid_f, pid_gb = pid_step(i_prev, v_pid - v_ego_pid, interp(v_ego_pid, kp[0], kp[1]),
+                                         interp(v_ego_pid, ki[0], ki[1]), k_f, feedforward, gas_max, -brake_max,
                                          PID_I_RATE, PID_I_UNWIND_RATE, S, prevent_overshoot, False)
   pid_gb = where(prevent_overshoot, minimum(pid_gb, 0.0), pid_gb)
 
@@ -155,8 +156,8 @@ class LongControl:
     gb, control, p, i, f, self.v_pid, a_pid, self.state = long_control_step(
       self.state, self.v_pid, pid.i, self.last_output_gb, active, v_ego, brake_pressed, gas_pressed, standstill,
       cruise_standstill, v_target, a_target, v_start, a_start, a_min, a_max, plan_age, self.use_alg2,
-      self.use_feedforward, self.stopping_control, self.S, self.overshoot_allowance, *self.kp, *self.ki, pid.k_f,
-      *self.gas_max, *self.brake_max, self.min_speed_can)
+      self.use_feedforward, self.stopping_control, self.S, self.overshoot_allowance, self.kp, self.ki, pid.k_f,
+      self.gas_max, self.brake_max, self.min_speed_can)
     pid.p, pid.i, pid.f = p, i, f
     self.last_output_gb = gb
     return LongControlOutput(gb, control, p, i, f, self.v_pid, a_pid, self.state)

@@ -63,7 +63,15 @@ FLOAT_PARAMS = ("strength", "lag", "cruise32", "default_cruise", "delta", "tau",
                 "overshoot", "kf", "min_speed_can")
 INT_PARAMS = ("delay",)
 BOOL_PARAMS = ("fork", "use_ff", "stopping_control")
+TABLE_WIDTH = 8   # breakpoints of a gain table the kernel takes (tuples of fixed size: _row)
 TABLES = ("l_bp", "l_v", "p_bp", "p_v", "kp_bp", "kp_v", "ki_bp", "ki_v", "gas_bp", "gas_v", "brake_bp", "brake_v")
+
+
+@kernel
+def _row(t, j):
+  """Row j of a (vehicles, TABLE_WIDTH) table as a tuple (passed by value: no reference counting per call)."""
+  r = t[j]
+  return (r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7])
 
 
 @kernel
@@ -83,9 +91,9 @@ def vehicle_ticks(j, k_from, k_to, ahead_x, ahead_v, k_engage, fs, ints, bools, 
   delay = ip[0][j]
   variant = "fork" if bp[0][j] else "paper"
   use_ff, stopping_control = bp[1][j], bp[2][j]
-  l_bp, l_v, p_bp, p_v, kp_bp, kp_v, ki_bp, ki_v, gas_bp, gas_v, brake_bp, brake_v = (
-    tables[0][j], tables[1][j], tables[2][j], tables[3][j], tables[4][j], tables[5][j], tables[6][j], tables[7][j],
-    tables[8][j], tables[9][j], tables[10][j], tables[11][j])
+  l_bp, l_v, p_bp, p_v = _row(tables[0], j), _row(tables[1], j), _row(tables[2], j), _row(tables[3], j)
+  kp, ki = (_row(tables[4], j), _row(tables[5], j)), (_row(tables[6], j), _row(tables[7], j))
+  gas, brake = (_row(tables[8], j), _row(tables[9], j)), (_row(tables[10], j), _row(tables[11], j))
   drops, d_noise, v_noise = noise
   has_noise = drops.shape[0] > 0
   a_v_k0, a_v_k1, a_v_max, a_v_min, a_v_min_tail, a_gap_min, a_tg_min, a_diverged, a_v_last = acc
@@ -158,8 +166,7 @@ def vehicle_ticks(j, k_from, k_to, ahead_x, ahead_v, k_engage, fs, ints, bools, 
     v_in = v_ego32 if isfinite(v_ego32) else 0.0
     out = long_control_step(loc_state, loc_v_pid, loc_i, loc_gb, enabled, v_in, False, False, standstill, False,
                             v_target, a_target, v_start, a_start, a_min, a_max, plan_age, False, use_ff,
-                            stopping_control, S, overshoot, kp_bp, kp_v, ki_bp, ki_v, kf, gas_bp, gas_v, brake_bp,
-                            brake_v, min_speed_can)
+                            stopping_control, S, overshoot, kp, ki, kf, gas, brake, min_speed_can)
     loc_gb, _, _, loc_i, _, loc_v_pid, _, loc_state = out
     ctl_v_pid, ctl_gb = f32(loc_v_pid), f32(loc_gb)
     # card: CarController at 50 Hz; the car hears last tick's ACC_CONTROL (through the panda) now
@@ -220,14 +227,14 @@ def new_state(n: int, max_delay: int) -> tuple:
 
 
 def _table(rows: list[list[float]]) -> np.ndarray:
-  """One gain table per vehicle as a 2-D array, shorter rows padded as StackedParams pads (changing nothing)."""
-  width = max(len(r) for r in rows)
-  return np.array([r + [r[-1]] * (width - len(r)) for r in rows])
+  """One gain table per vehicle as a (vehicles, TABLE_WIDTH) array, padded as StackedParams pads (changing
+  nothing: the last value repeated)."""
+  return np.array([r + [r[-1]] * (TABLE_WIDTH - len(r)) for r in rows])
 
 
 def _bp_table(rows: list[list[float]]) -> np.ndarray:
-  width = max(len(r) for r in rows)
-  return np.array([r + [r[-1] + j + 1 for j in range(width - len(r))] for r in rows])
+  """Breakpoints padded beyond the last (1 apart), where the padded values make a flat segment."""
+  return np.array([r + [r[-1] + j + 1 for j in range(TABLE_WIDTH - len(r))] for r in rows])
 
 
 def vehicle_params(cps: list) -> tuple:
@@ -257,12 +264,21 @@ def _one_params(cp) -> tuple[dict, dict, dict]:
   return {k: float(v) for k, v in floats.items()}, bools, {k: list(map(float, v)) for k, v in tables.items()}
 
 
+def uncovered(cp) -> str | None:
+  """Why the kernel cannot run this vehicle (its CarParams), or None."""
+  if str(cp.planner) != "linear":
+    return f"planner {cp.planner}"
+  long = next((name for name, table in _one_params(cp)[2].items() if len(table) > TABLE_WIDTH), None)
+  return f"a gain table of more than {TABLE_WIDTH} breakpoints ({long})" if long else None
+
+
 def run_chunk_compiled(chunk, acc, lead_acc) -> None:
   """Every tick of `chunk` (an engine.Chunk at tick 0: its initial states, leads, actuators, noise) through the
   kernel, accumulating the metrics into acc / lead_acc (run.Accumulator). The chunk's states end at the last tick."""
   L = chunk.L
-  if any(str(cp.planner) != "linear" for cp in L.car_params):
-    raise ValueError("the compiled kernel runs linear planners only")
+  why = next((w for w in map(uncovered, {id(cp): cp for cp in L.car_params}.values()) if w), None)
+  if why:
+    raise ValueError(f"the compiled kernel does not cover {why}")
   fs, ints, bools, delay_buf = new_state(L.n, chunk.max_delay)
   for name, arr in (("x", chunk.X), ("v", chunk.V), ("a", chunk.A)):
     fs[FLOAT_STATE.index(name)][:] = arr

@@ -110,20 +110,22 @@ def _chunks(members: list[PlatoonMember], chunk_vehicles: int) -> list[list[int]
 
 
 def chunk_kernel(cps: list[list], traces: bool, kernel: str) -> str:
-  """Which tick runs a chunk: "numba" (the compiled kernel: linear planners, no traces) or "numpy" (engine.Chunk:
-  every planner, traces). kernel="auto" takes the compiled one where it applies; "numba" insists (ValueError
-  naming what it does not cover); "numpy" never compiles."""
+  """Which tick runs a chunk: "numba" (the compiled kernel: linear planners, tables up to kernel.TABLE_WIDTH
+  breakpoints, no traces) or "numpy" (engine.Chunk: every planner, traces). kernel="auto" takes the compiled one
+  where it applies; "numba" insists (ValueError naming what it does not cover); "numpy" never compiles."""
   if kernel not in KERNELS:
     raise ValueError(f"kernel: {kernel!r}; expected one of {', '.join(KERNELS)}")
   if kernel == "numpy":
     return "numpy"
+  from tools.sim.batch.kernel import uncovered
+  reasons: dict[int, str | None] = {}   # a sweep's vehicles share CarParams objects: each read once
   why = "traces (traces=True)" if traces else next(
-    (f"member {b}, follower {i}: planner {cp.planner}" for b, member in enumerate(cps, start=1)
-     for i, cp in enumerate(member, start=1) if str(cp.planner) != "linear"), None)
+    (f"member {b}, follower {i}: {w}" for b, member in enumerate(cps, start=1) for i, cp in enumerate(member, start=1)
+     if (w := reasons[id(cp)] if id(cp) in reasons else reasons.setdefault(id(cp), uncovered(cp)))), None)
   if why is None:
     return "numba"
   if kernel == "numba":
-    raise ValueError(f"kernel 'numba' covers linear planners without traces, not {why}: use kernel='auto' or 'numpy'")
+    raise ValueError(f"kernel 'numba' does not cover {why}: use kernel='auto' or 'numpy'")
   return "numpy"
 
 
