@@ -16,7 +16,7 @@ import sys
 from collections.abc import Sequence
 from typing import Protocol
 
-from selfdrive.common.realtime import Ratekeeper, timing_message
+from selfdrive.common.realtime import Ratekeeper, config_realtime_process, timing_message
 from selfdrive.messaging import Context, PubMaster, SubMaster
 
 
@@ -38,9 +38,16 @@ class StepRunner:
     self.sm = SubMaster(step.subscribes, poll=step.trigger, context=context)
     self.pm = PubMaster(step.publishes, context=context)
     self.context = self.sm.context
+    self._trigger = tuple(step.trigger) if step.trigger is not None else None
 
   def triggered(self) -> bool:
-    return self.step.trigger is None or any(self.sm.updated[s] for s in self.step.trigger)
+    if self._trigger is None:
+      return True
+    updated = self.sm.updated
+    for s in self._trigger:
+      if updated[s]:
+        return True
+    return False
 
   def run_once(self, t: float, timeout_ms: int = 0) -> list[str]:
     """Take pending messages; run the step if it is due. The services it published."""
@@ -48,8 +55,9 @@ class StepRunner:
     if not self.triggered():
       return []
     sent = []
+    send = self.pm.send
     for service, msg in self.step.step(self.sm, t):
-      self.pm.send(service, msg)
+      send(service, msg)
       sent.append(service)
     return sent
 
@@ -69,6 +77,9 @@ class StopFlag:
 def run_daemon(step: Step, context: Context | None = None, name: str | None = None) -> int:
   """Run `step` in real time until SIGINT/SIGTERM; reports its timing on processTiming at 1 Hz."""
   stop = StopFlag()
+  name = name or type(step).__name__.lower()
+  # before any socket: ZMQ's I/O thread, which moves every message, inherits the policy when it starts
+  print(f"{name}: {config_realtime_process(name)}", file=sys.stderr)
   runner = StepRunner(step, context, name)
   timing = PubMaster(["processTiming"], context=runner.context, name=runner.name)
   rk = Ratekeeper(step.rate_hz)
