@@ -1,6 +1,7 @@
 """Batch engine speed against SUMO and the lockstep engine, in one run.
 
-(a) 1,000 platoons x 10 followers x 600 s of linear + PI behind the paper's oscillation, every core;
+(a) 1,000 platoons x 10 followers x 600 s of linear + PI behind the paper's oscillation, every core (the compiled
+    kernel, loaded before the timing);
 (b) SUMO 1.28 (libsumo, in process) with its ACC car-following model: the lead drives the same speed profile,
     10 ACC followers, 600 s at 0.01 s steps (needs the `bench` extra: `pip install .[bench]`, `make bench`);
 (c) 100 platoons x 5 followers of MPC + PIF over the oscillation (100 s);
@@ -45,8 +46,10 @@ def peak_rss_mb() -> float:
 def batch_linear() -> float:
   osc = Oscillation()
   members = [PlatoonMember(osc, [VehicleConfig()] * FOLLOWERS) for _ in range(PLATOONS)]
+  simulate(members[:1], 1.0)   # loads the compiled kernel (compiles it, once per machine: see the README)
   t0 = time.perf_counter()
   res = simulate(members, DURATION_S)
+  assert res.kernels == ["numba"] * len(res.kernels), res.kernels
   return res.vehicle_steps / (time.perf_counter() - t0)
 
 
