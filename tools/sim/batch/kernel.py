@@ -63,6 +63,7 @@ FLOAT_PARAMS = ("strength", "lag", "cruise32", "default_cruise", "delta", "tau",
                 "overshoot", "kf", "min_speed_can")
 INT_PARAMS = ("delay",)
 BOOL_PARAMS = ("fork", "use_ff", "stopping_control")
+SEGMENT_TICKS = 1000   # ticks per kernel call: each platoon's trajectory buffer (16 B a tick) stays in L2
 TABLE_WIDTH = 8   # breakpoints of a gain table the kernel takes (tuples of fixed size: _row)
 TABLES = ("l_bp", "l_v", "p_bp", "p_v", "kp_bp", "kp_v", "ki_bp", "ki_v", "gas_bp", "gas_v", "brake_bp", "brake_v")
 
@@ -291,8 +292,10 @@ def run_chunk_compiled(chunk, acc, lead_acc) -> None:
                                                         np.zeros((0, L.n)))
   acc_t = (acc.t0.astype(float), acc.k0.astype(np.int64), acc.t_end.astype(float))
   lead_t = (lead_acc.t0.astype(float), lead_acc.k0.astype(np.int64), lead_acc.t_end.astype(float))
-  run_linear(0, chunk.n_ticks, starts, chunk.lead_x, chunk.lead_v, chunk.lead_of.astype(np.int64),
-             chunk.k_engage.astype(np.int64), fs, ints, bools, fp, ip, bp, tables, delay_buf, noise, acc.arrays(),
-             acc_t, lead_acc.arrays(), lead_t)
+  lead_of, k_engage = chunk.lead_of.astype(np.int64), chunk.k_engage.astype(np.int64)
+  for k_from in range(0, chunk.n_ticks, SEGMENT_TICKS):   # trajectory buffers that stay in the core's cache
+    run_linear(k_from, min(k_from + SEGMENT_TICKS, chunk.n_ticks), starts, chunk.lead_x, chunk.lead_v, lead_of,
+               k_engage, fs, ints, bools, fp, ip, bp, tables, delay_buf, noise, acc.arrays(), acc_t,
+               lead_acc.arrays(), lead_t)
   chunk.X[:], chunk.V[:], chunk.A[:] = (fs[FLOAT_STATE.index(name)] for name in ("x", "v", "a"))
   chunk.k = chunk.n_ticks
