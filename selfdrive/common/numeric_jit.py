@@ -30,6 +30,10 @@ import numpy as np
 
 from selfdrive.common import numeric
 
+# numba's own thread pool for prange, not GNU OpenMP: a process that ran a kernel on OpenMP cannot fork (OpenMP
+# terminates it), and the sweep runner forks workers after running chunks in process.
+numba.config.THREADING_LAYER = "workqueue"
+
 
 def jit(fn=None, **kwargs):
   """numba.njit with the options every kernel of the batch engine needs (see the module doc)."""
