@@ -162,25 +162,22 @@ def test_experiments_cover_the_papers_table():
     assert e.criterion and e.claim and all(s.planner == e.planner for s in e.specs)
 
 
-def test_batch_engine_takes_the_runs_without_sim_switches():
-  """--engine batch: main runs (and side runs without a sim switch) batched, at most --jobs batches of
-  consecutive runs by code path; a side run that needs a sim switch on lockstep, one per work item."""
+def test_batch_engine_takes_every_run():
+  """--engine batch: every run (side runs with a sim switch included) batched, at most --jobs batches of
+  consecutive runs by code path; --engine lockstep: one run per work item."""
   from pathlib import Path
 
-  from tools.analysis.paper import LINEAR_ELEMENTS, Task, plan_runs, split_work, task_engine
+  from tools.analysis.paper import LINEAR_ELEMENTS, Task, plan_runs, split_work
   plan, _ = plan_runs(["actuator", "p_gain"], 2)
   switch, override = LINEAR_ELEMENTS[0], LINEAR_ELEMENTS[1]
   assert switch.switches and not override.switches
   first = next(iter(plan.tasks.values()))
   side = [plan.add(Task(first.spec, first.variant, 2, (), (e,)), f"side{i}") for i, e in enumerate((switch, override))]
-  assert [task_engine(plan.tasks[k], "batch") for k in side] == ["lockstep", "batch"]
-  assert all(task_engine(t, "lockstep") == "lockstep" for t in plan.tasks.values())
   work = split_work(plan, list(plan.tasks), Path("/r"), 2, "batch", False)
   assert plan.dirs[side[1]] == "actuator-weak-paper"       # "the fork's curve off" is the paper variant's main run
-  assert [(e, len(items)) for e, items in work] == [("lockstep", 1), ("batch", 4), ("batch", 4)]
-  assert work[0][1][0][0] == side[0]
-  variants = [[plan.tasks[k].overrides["plannerParams.linearVariant"] for k, *_ in items] for _, items in work[1:]]
-  assert variants == [["fork"] * 4, ["paper"] * 4]        # one code path per batch
+  assert [(e, len(items)) for e, items in work] == [("batch", 4), ("batch", 5)]   # 9 runs, --jobs 2
+  variants = [plan.tasks[k].overrides["plannerParams.linearVariant"] for _, items in work for k, *_ in items]
+  assert variants == ["fork"] * 5 + ["paper"] * 4          # consecutive slices by code path, the switched run too
   assert sorted(k for _, items in work for k, *_ in items) == sorted(plan.tasks)
   lock = split_work(plan, list(plan.tasks), Path("/r"), 2, "lockstep", False)
   assert len(lock) == len(plan.tasks) and {e for e, _ in lock} == {"lockstep"}
@@ -192,8 +189,8 @@ NUMBERS = ("mean_amplification", "max_amplification", "ss_index_max", "overshoot
 
 @pytest.mark.slow
 def test_both_engines_give_the_same_verdicts_causes_and_numbers(tmp_path):
-  """A short `actuator` (it fails for the fork here, so side runs are made: the sim switch's on lockstep under
-  both engines, the next element's on the batch engine): verdicts, causes and every number agree within the
+  """A short `actuator` (it fails for the fork here, so side runs are made, one with a sim switch): verdicts,
+  causes and every number agree within the
   batch engine's documented tolerance (1e-6 m/s for the linear planner; times to the 10 ms tick)."""
   args = ["actuator", "--followers", "1", "--jobs", "2", *SHORT]
   assert main([*args, "--out", str(tmp_path / "lockstep"), "--engine", "lockstep"]) == 0
@@ -208,10 +205,9 @@ def test_both_engines_give_the_same_verdicts_causes_and_numbers(tmp_path):
     assert (vb["reproduced"], vb["causes"]) == (vl["reproduced"], vl["causes"])
     assert [(s["element"], s["status"], s["reproduced"]) for s in vb["side_runs"]] == \
       [(s["element"], s["status"], s["reproduced"]) for s in vl["side_runs"]]
-    assert all(s["engine"] == ("lockstep" if s["element"] == "plan acceleration limits" else "batch")
-               for s in vb["side_runs"] if s["status"] == "run")
+    assert all(s["engine"] == "batch" for s in vb["side_runs"] if s["status"] == "run")
   assert [s["element"] for s in eb["variants"]["fork"]["side_runs"] if s["status"] == "run"] == \
-    ["plan acceleration limits", "fork curve and limits"]   # measured: one side run on each engine
+    ["plan acceleration limits", "fork curve and limits"]   # measured: the sim switch's side run, then the next
   for label, rl in el["runs"].items():
     rb = eb["runs"][label]
     assert rl["engine"] == "lockstep" and rb["engine"] == "batch"
@@ -224,4 +220,4 @@ def test_both_engines_give_the_same_verdicts_causes_and_numbers(tmp_path):
     assert (rb["collision"], rb["all_settled"]) == (rl["collision"], rl["all_settled"])
   assert not list((tmp_path / "batch" / "runs").rglob("rlog.zst"))
   page = (tmp_path / "batch" / "report.html").read_text()
-  assert "<th>engine</th>" in page and "(side runs on the lockstep engine)" in page
+  assert "<th>engine</th>" in page

@@ -54,6 +54,29 @@ def test_batch_equals_lockstep_on_a_mixed_platoon(name):
     assert b["amplification"] == pytest.approx(a["amplification"], rel=1e-12)
 
 
+def test_sim_switch_equals_lockstep():
+  """The sim switch no-plan-accel-limits on the batch engine is the lockstep wrapper's: the same plan limits at the
+  same ticks, bit for bit (linear, fork and paper variants, and the MPC within its tolerance); it did act."""
+  params, duration = SHORT["oscillation"]
+  sc = make_scenario("oscillation", **params)
+  wide = ("no-plan-accel-limits",)
+  configs = [VehicleConfig("linear", switches=wide),
+             VehicleConfig("linear", overrides={"plannerParams.linearVariant": "paper"}, switches=wide),
+             VehicleConfig("mpc", switches=wide)]
+  lockstep, batch = both(sc, configs, duration)
+  plain = simulate([PlatoonMember(sc, [VehicleConfig("linear")])], duration, traces=True, workers=1).traces[0]
+  for i, (fl, fb) in enumerate(zip(lockstep.followers, batch.traces[0].followers), start=1):
+    assert np.max(np.abs(fl["v"] - fb["v"])) <= max(TOL[c.planner] for c in configs[:i]), f"follower {i}"
+    assert np.array_equal(fl["a_max"], fb["a_max"]) and np.array_equal(fl["a_min"], fb["a_min"]), f"follower {i}"
+  assert np.max(np.abs(batch.traces[0].followers[0]["v"] - lockstep.followers[0]["v"])) == 0.0
+  assert np.max(batch.traces[0].followers[0]["a_max"]) == 2.0 > np.max(plain.followers[0]["a_max"])   # it acted
+  assert batch.kernels == ["numpy"]    # the compiled kernel runs no sim switches: auto takes the NumPy tick
+  with pytest.raises(ValueError, match="follower 1: sim switches"):
+    simulate([PlatoonMember(sc, configs[:1])], duration, workers=1, kernel="numba")
+  with pytest.raises(ValueError, match=r"^member 1, follower 1: unknown sim switch 'no-limits'"):
+    simulate([PlatoonMember(sc, [VehicleConfig("linear", switches=("no-limits",))])], duration, workers=1)
+
+
 def test_members_each_with_their_own_configuration():
   """Every member differs (gains, S, planner, actuator, scenario): each equals its own lockstep run, in one batch."""
   params, duration = SHORT["oscillation"]

@@ -100,7 +100,6 @@ def test_sine_has_no_settling_and_says_why(tmp_path):
   (["--param", "longitudinalTuning.kff=2"], "unknown CarParams field 'kff'"),
   (["--param", "longitudinalTuning.kf=abc"], "CarParams field longitudinalTuning.kf: expected a number, got 'abc'"),
   (["--engine", "sumo"], "argument --engine: invalid choice: 'sumo'"),
-  (["--engine", "batch", "--sim-switch", "no-plan-accel-limits"], "the batch engine runs no sim switches"),
 ])
 def test_bad_option_is_one_line_and_exit_2(tmp_path, capsys, args, match):
   code, err = sim(["--out", str(tmp_path / "o"), *args], capsys)

@@ -6,11 +6,11 @@ Every variant is a platoon run through the lockstep simulator (every daemon's st
 path, rlogs), the runs in parallel processes; with --engine batch through the batch engine (tools/sim/batch:
 the same numeric code on arrays, equal to lockstep within 1e-6 m/s for the linear planner and 1e-3 m/s for
 the MPC; no rlogs), many runs per batch-engine call, each cut where lockstep's stop test would have stopped
-it. The batch engine runs no sim switches: a side run that needs one runs on the lockstep engine (paper.json
-records the engine of every run). Each experiment runs with both linear-planner variants
-(plannerParams.linearVariant = fork, the authors' code as they ran it, and paper, the pure linear law of
-the paper's equations) where it uses the linear planner, and with both MPC grids (plannerParams.mpcGrid
-= op10s, the authors' 10 s grid, and paper, the 2 s grid of the paper's text) where it uses the MPC.
+it, side runs with sim switches included (paper.json records the engine of every run). Each experiment runs
+with both linear-planner variants (plannerParams.linearVariant = fork, the authors' code as they ran it, and
+paper, the pure linear law of the paper's equations) where it uses the linear planner, and with both MPC
+grids (plannerParams.mpcGrid = op10s, the authors' 10 s grid, and paper, the 2 s grid of the paper's text)
+where it uses the MPC.
 
 A claim is `reproduced` when the measured numbers meet the criterion written beside it (CRITERIA; in
 paper.json and the report), computed, never set by hand; the top-level verdict is the one with the
@@ -259,12 +259,6 @@ def slug(*parts: str) -> str:
   return "-".join("".join(c if c.isalnum() else "_" for c in p).strip("_") for p in parts if p)
 
 
-def task_engine(task: Task, engine: str) -> str:
-  """The engine that runs `task` under `longpilot paper --engine engine`: the batch engine runs no sim switches,
-  so a side run that needs one goes on the lockstep engine (paper.json records the engine of every run)."""
-  return "lockstep" if engine == "lockstep" or task.switches else "batch"
-
-
 def _setup(task: Task) -> tuple:
   """(scenario, follower configs, the longest the run may last) of a task."""
   from tools.sim.cli import SETTLE_TIMEOUT_S
@@ -388,11 +382,12 @@ def split_work(plan: Plan, todo: list, root: Path, jobs: int, engine: str, logs:
   runs in at most `jobs` batches per scenario."""
   def item(k):
     return (k, plan.tasks[k], str(root / "runs" / plan.dirs[k]), logs)
-  work = [("lockstep", [item(k)]) for k in todo if task_engine(plan.tasks[k], engine) == "lockstep"]
+  if engine == "lockstep":
+    return [("lockstep", [item(k)]) for k in todo]
+  work: list[tuple] = []
   by_scenario: dict[tuple, list] = {}
   for k in todo:
-    if task_engine(plan.tasks[k], engine) == "batch":
-      by_scenario.setdefault(plan.tasks[k].scenario_params, []).append(k)
+    by_scenario.setdefault(plan.tasks[k].scenario_params, []).append(k)
   for keys in by_scenario.values():
     # a batch's tick costs per code path (planner and variant), hardly per vehicle: consecutive slices of the
     # runs sorted by code path keep the paths of a batch few
@@ -405,7 +400,7 @@ def split_work(plan: Plan, todo: list, root: Path, jobs: int, engine: str, logs:
 
 def execute(plan: Plan, root: Path, jobs: int, engine: str, logs: bool, done: dict, log=print) -> None:
   """Run every task of `plan` not in `done` (key -> summary), `jobs` work items at a time in worker processes,
-  into root/runs/<dir>: on the lockstep engine one run per item, on the batch engine (task_engine) many runs per
+  into root/runs/<dir>: on the lockstep engine one run per item, on the batch engine many runs per
   item. A failed or interrupted run stops the rest (their workers are terminated)."""
   todo = [k for k in plan.tasks if k not in done]
   if not todo:
@@ -544,8 +539,7 @@ def build_parser() -> argparse.ArgumentParser:
   p.add_argument("--jobs", type=Bounded(1, 64, integer=True), default=os.cpu_count() or 1,
                  help="parallel runs (default: the number of CPUs)")
   p.add_argument("--engine", choices=list(ENGINES), default="lockstep",
-                 help="lockstep (default: the full CAN path) or batch (the same verdicts, much faster, no rlogs; "
-                      "side runs that need a sim switch still run on lockstep)")
+                 help="lockstep (default: the full CAN path) or batch (the same verdicts, much faster, no rlogs)")
   p.add_argument("--scenario-param", action="append", default=[], metavar="NAME=VALUE",
                  help="change the paper's oscillation (the README's verdicts use its defaults)")
   p.add_argument("--no-causes", action="store_true", help="skip the side runs that look for a failing claim's cause")

@@ -111,8 +111,7 @@ def _badge(ok: bool | None) -> str:
 ENGINE_TEXT = {
   "lockstep": "Every run goes through the full CAN path of the lockstep simulator.",
   "batch": "The runs go through the batch engine (the lockstep engine's numeric code on arrays, equal to it within "
-           "1e-6 m/s for the linear planner, 1e-3 m/s for the MPC); side runs that need a sim switch, which the batch "
-           "engine does not run, go through the lockstep simulator (the engine column and the side runs say which).",
+           "1e-6 m/s for the linear planner, 1e-3 m/s for the MPC), side runs with sim switches included.",
 }
 
 

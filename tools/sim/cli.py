@@ -261,8 +261,6 @@ def run_batch_platoons(scenario, platoons: list[list[VehicleConfig]], duration: 
   on the traces so far)."""
   from tools.sim.batch import PlatoonMember
   from tools.sim.batch import simulate as batch_simulate
-  if any(c.switches for configs in platoons for c in configs):
-    raise ValueError("--sim-switch: the batch engine runs no sim switches; use --engine lockstep")
   try:
     results = batch_simulate([PlatoonMember(scenario, configs, seed=seed) for configs in platoons], duration,
                              traces=True, workers=1, mpc_solver=mpc_solver, progress=progress).traces

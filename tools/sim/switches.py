@@ -1,8 +1,9 @@
 """Sim switches: documented ways to take one element of the system out of a simulated run, for the side runs
 that look for the cause of a result (`longpilot paper`) and for anyone asking "what if this were not there?".
 
-Each switch is a named wrapper around a daemon's step class in the simulator; the real-time stack never
-uses them. `longpilot sim --sim-switch NAME` (repeatable) turns one on for every follower.
+Each switch is a named wrapper around a daemon's step class in the lockstep simulator; the batch engine
+applies the same values to the same message fields at the same tick (tools/sim/batch/engine.py); the
+real-time stack never uses them. `longpilot sim --sim-switch NAME` (repeatable) turns one on for every follower.
 
   no-plan-accel-limits   the plan's acceleration limits (longitudinalPlan.aTargetMin / aTargetMax: the
                          fork's calc_acc_accel_limits with its coasting rule, or openpilot 0.8.3's comfort
@@ -13,6 +14,9 @@ uses them. `longpilot sim --sim-switch NAME` (repeatable) turns one on for every
 from __future__ import annotations
 
 from selfdrive.controls.lib.drive_helpers import ACCEL_HARD_MAX, ACCEL_HARD_MIN
+
+NO_PLAN_ACCEL_LIMITS = "no-plan-accel-limits"
+WIDE_PLAN_LIMITS = (ACCEL_HARD_MIN, ACCEL_HARD_MAX)   # m/s^2: the plan limits with that switch (both engines)
 
 SWITCHES = {
   "no-plan-accel-limits": "the plan's acceleration limits become the Bosch range [-3.5, 2.0] m/s^2",
@@ -31,7 +35,7 @@ class WideOpenPlanLimits:
     out = self.inner.step(sm, t)
     for service, msg in out:
       if service == "longitudinalPlan":
-        msg.longitudinalPlan.aTargetMin, msg.longitudinalPlan.aTargetMax = ACCEL_HARD_MIN, ACCEL_HARD_MAX
+        msg.longitudinalPlan.aTargetMin, msg.longitudinalPlan.aTargetMax = WIDE_PLAN_LIMITS
     return out
 
 
@@ -45,4 +49,4 @@ def check(names) -> tuple[str, ...]:
 
 def plannerd(step, names) -> object:
   """plannerd's step class with the switches that act on it."""
-  return WideOpenPlanLimits(step) if "no-plan-accel-limits" in names else step
+  return WideOpenPlanLimits(step) if NO_PLAN_ACCEL_LIMITS in names else step

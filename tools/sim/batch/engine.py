@@ -43,6 +43,7 @@ from selfdrive.controls.radard import LEAD_ACCEL_TAU, track_step
 from tools.sim.batch.members import READY_TICK, Layout, StackedParams, config_key, engage_tick, group_key
 from tools.sim.civic_can import MS_TO_KPH, PERIODS
 from tools.sim.simulated_civic import RADAR_PERIOD, VEHICLE_LENGTH_M, actuator_step, motion_step
+from tools.sim.switches import NO_PLAN_ACCEL_LIMITS, WIDE_PLAN_LIMITS
 
 ACC_PERIOD = 2           # CarController: ACC_CONTROL every second frame
 WHEEL_SPEED_MAX_KPH = 250.0
@@ -133,6 +134,8 @@ class Chunk:
     # the latest plan (Float32 fields) and controlsState
     self.plan = {k: np.zeros(n) for k in ("vTarget", "aTarget", "vStart", "aStart", "aTargetMin", "aTargetMax")}
     self.plan_valid = np.zeros(n, bool)
+    # the sim switch no-plan-accel-limits: those vehicles' published plan limits (tools/sim/switches.py)
+    self.wide_plan_limits = np.array([NO_PLAN_ACCEL_LIMITS in c.switches for c in layout.configs], bool)
     self.plan_ns = 0
     self.ctl = {k: np.zeros(n) for k in ("vPid", "aPid", "p", "i", "f", "control", "gb")}
     self.ctl_state = np.zeros(n, int)
@@ -259,6 +262,10 @@ class Chunk:
       if not all_ok:
         val = np.where(ok, val, v_safe if key == "vTarget" else 0.0)
       self.plan[key][sel] = val
+    wide = self.wide_plan_limits[sel]
+    if wide.any():   # as the lockstep wrapper: after plannerd's step (its safe state included)
+      for key, limit in zip(("aTargetMin", "aTargetMax"), WIDE_PLAN_LIMITS):
+        self.plan[key][sel] = np.where(wide, f32(limit), self.plan[key][sel])
     self.plan_valid[sel] = valid
 
   def _controlsd(self, g: Group, v_in, standstill, plan_age: float) -> None:

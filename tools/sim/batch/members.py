@@ -25,6 +25,7 @@ import numpy as np
 from selfdrive.car.disable_ecu import QUIET_BATCHES
 from selfdrive.car.interfaces import get_field
 from selfdrive.common.realtime import DT_CTRL
+from tools.sim import switches as sim_switches
 from tools.sim.civic_can import PERIODS
 from tools.sim.lockstep import ENGAGE_AT_S, VehicleConfig
 from tools.sim.simulated_civic import ButtonPress, delay_ticks
@@ -109,6 +110,10 @@ def check_member(m: int, member: PlatoonMember, cache: dict | None = None) -> li
     fw = f"{where}, follower {i}"
     if not isinstance(cfg, VehicleConfig):
       raise ValueError(f"{fw}: expected a VehicleConfig, got {type(cfg).__name__}")
+    try:
+      sim_switches.check(cfg.switches)
+    except ValueError as e:
+      raise ValueError(f"{fw}: {e}") from None
     act, radar = cfg.actuator, cfg.radar
     _number(f"{fw}: actuator_strength", act.strength, 0.0, MAX_STRENGTH, lo_open=True)
     _number(f"{fw}: actuator_lag", act.lag_s, 0.0, MAX_LAG_S)

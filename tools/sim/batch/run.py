@@ -109,17 +109,20 @@ def _chunks(members: list[PlatoonMember], chunk_vehicles: int) -> list[list[int]
   return out
 
 
-def chunk_kernel(cps: list[list], traces: bool, kernel: str) -> str:
+def chunk_kernel(cps: list[list], traces: bool, kernel: str, members: list[PlatoonMember] | None = None) -> str:
   """Which tick runs a chunk: "numba" (the compiled kernel: linear planners, tables up to kernel.TABLE_WIDTH
-  breakpoints, no traces) or "numpy" (engine.Chunk: every planner, traces). kernel="auto" takes the compiled one
-  where it applies; "numba" insists (ValueError naming what it does not cover); "numpy" never compiles."""
+  breakpoints, no traces, no sim switches) or "numpy" (engine.Chunk: every planner, traces, sim switches).
+  kernel="auto" takes the compiled one where it applies; "numba" insists (ValueError naming what it does not
+  cover); "numpy" never compiles."""
   if kernel not in KERNELS:
     raise ValueError(f"kernel: {kernel!r}; expected one of {', '.join(KERNELS)}")
   if kernel == "numpy":
     return "numpy"
   from tools.sim.batch.kernel import uncovered
   reasons: dict[int, str | None] = {}   # a sweep's vehicles share CarParams objects: each read once
-  why = "traces (traces=True)" if traces else next(
+  switched = next((f"member {b}, follower {i}: sim switches" for b, m in enumerate(members or [], start=1)
+                   for i, cfg in enumerate(m.followers, start=1) if cfg.switches), None)
+  why = "traces (traces=True)" if traces else switched or next(
     (f"member {b}, follower {i}: {w}" for b, member in enumerate(cps, start=1) for i, cp in enumerate(member, start=1)
      if (w := reasons[id(cp)] if id(cp) in reasons else reasons.setdefault(id(cp), uncovered(cp)))), None)
   if why is None:
@@ -250,7 +253,7 @@ def simulate(members: list[PlatoonMember], duration_s: float, traces: bool = Fal
   n_ticks = int(round(duration_s / DT_CTRL))
   chunks = _chunks(members, chunk_vehicles)
   workers = min(workers or os.cpu_count() or 1, len(chunks))
-  kinds = [chunk_kernel([cps[b] for b in c], traces, kernel) for c in chunks]
+  kinds = [chunk_kernel([cps[b] for b in c], traces, kernel, [members[b] for b in c]) for c in chunks]
   jobs = [([members[b] for b in c], [cps[b] for b in c], n_ticks, traces, mpc_solver, None, kind)
           for c, kind in zip(chunks, kinds)]
   # compiled chunks run here, one after the other, each over every core (prange); NumPy chunks in processes
