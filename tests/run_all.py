@@ -1,6 +1,9 @@
 """The whole test suite, as the README's test command and CI run it.
 
-1. Every test except the SocketCAN ones, natively.
+1. Every test except the SocketCAN ones, natively: first the compute-bound directories (simulation,
+   analysis, sweeps, real data, controls, CAN, replay, fuzz) on every core (pytest-xdist, a file per
+   worker so module fixtures run once), then the directories whose tests time real processes, sockets and
+   kills (foundation, panda, car, realtime) one at a time, on a machine nothing else loads.
 2. The SocketCAN (vcan) tests: natively when this kernel has vcan (vcan0..2 are created), otherwise
    inside the QEMU VM harness (tools/vcan_vm), installing qemu and busybox with apt-get if needed.
    Skipped only when neither is possible, with the reason printed.
@@ -16,6 +19,9 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 VCAN_TESTS = "tests/vcan"
+# no test here measures wall-clock behaviour of processes, sockets or signals: safe to run side by side
+PARALLEL_DIRS = ["tests/sim", "tests/analysis", "tests/sweep", "tests/realdata", "tests/controls", "tests/opendbc",
+                 "tests/replay", "tests/fuzz"]
 
 
 def pytest(args: list[str]) -> int:
@@ -75,10 +81,14 @@ def vcan_tests(args: list[str]) -> int:
 def main(argv: list[str]) -> int:
   only_vcan = "--vcan-only" in argv
   args = [a for a in argv if a != "--vcan-only"]
-  rc = 0 if only_vcan else pytest(["-m", "not vcan", f"--ignore={VCAN_TESTS}", *args])
-  if not args or only_vcan:   # a filtered run (`make test ARGS=...`) is not the whole suite
-    rc = vcan_tests([]) or rc
-  return rc
+  if only_vcan:
+    return vcan_tests([])
+  if args:   # a filtered run (`make test ARGS=...`): as given, one process, no vcan
+    return pytest(["-m", "not vcan", f"--ignore={VCAN_TESTS}", *args])
+  workers = str(max(1, min(os.cpu_count() or 1, 4)))
+  rc = pytest(["-m", "not vcan", "-n", workers, "--dist", "loadfile", *PARALLEL_DIRS])
+  rc = pytest(["-m", "not vcan", *[f"--ignore={d}" for d in (*PARALLEL_DIRS, VCAN_TESTS)]]) or rc
+  return vcan_tests([]) or rc
 
 
 if __name__ == "__main__":

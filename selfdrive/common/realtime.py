@@ -14,6 +14,7 @@ DT_PLAN = 0.05   # s, 20 Hz planner / radar clock
 # clock every 10 ms batch follows, above all). Measured on the 2-core machine shared with other jobs (load
 # 4-10): time.sleep(2 ms) overshoots p99 3.9 ms as SCHED_OTHER, 0.03 ms as SCHED_FIFO.
 REALTIME_PRIORITY = {"simcar": 55, "pandad": 54, "card": 53, "controlsd": 53, "plannerd": 51, "radard": 51}
+MIN_REALTIME_CPUS = 2   # fewer: the real-time loops stay SCHED_OTHER (config_realtime_process)
 REALTIME_ENV = "LONGPILOT_REALTIME"   # "0": stay SCHED_OTHER (e.g. on a machine whose RT budget is taken)
 
 
@@ -34,6 +35,10 @@ def config_realtime_process(name: str) -> str:
     return f"SCHED_OTHER ({REALTIME_ENV}={setting!r}: expected 0 or 1)"
   if setting == "0":
     return f"SCHED_OTHER ({REALTIME_ENV}=0)"
+  if len(os.sched_getaffinity(0)) < MIN_REALTIME_CPUS:
+    # measured in the one-vCPU QEMU VM (tests/vcan): the six SCHED_FIFO loops leave the SCHED_OTHER processes
+    # (the manager, loggerd, a slow start-up's imports) too little CPU and card never finished silencing the radar
+    return f"SCHED_OTHER (one CPU: SCHED_FIFO needs at least {MIN_REALTIME_CPUS})"
   try:
     os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
   except (OSError, AttributeError) as e:   # EPERM without CAP_SYS_NICE / RLIMIT_RTPRIO; not Linux

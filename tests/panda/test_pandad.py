@@ -164,3 +164,7 @@ def test_realtime_priority_is_what_the_machine_allows(py_env):
   assert run("0") == "SCHED_OTHER (LONGPILOT_REALTIME=0) False SCHED_OTHER (not a real-time process)"
   assert run("yes") == ("SCHED_OTHER (LONGPILOT_REALTIME='yes': expected 0 or 1) False "
                         "SCHED_OTHER (not a real-time process)")
+  one_cpu = subprocess.run([sys.executable, "-c", "import os; os.sched_setaffinity(0, {min(os.sched_getaffinity(0))}); "
+                            + code.replace("print(", "print(len(os.sched_getaffinity(0)), ")], env=py_env,
+                           capture_output=True, text=True, check=True).stdout.strip()
+  assert one_cpu == "1 SCHED_OTHER (one CPU: SCHED_FIFO needs at least 2) False SCHED_OTHER (not a real-time process)"
