@@ -166,8 +166,10 @@ def test_resume_after_a_kill_runs_only_the_missing_chunks(tmp_path, reference):
   p = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
   try:
     deadline = time.monotonic() + 240
+    # polled every 2 ms: with the compiled kernel a chunk of this sweep takes a few tens of ms (at 0.1 s the
+    # whole sweep could finish between two looks)
     while not list((out / "chunks").glob("chunk-*.parquet")) and time.monotonic() < deadline and p.poll() is None:
-      time.sleep(0.1)
+      time.sleep(0.002)
     p.kill()
   finally:
     p.wait(timeout=30)

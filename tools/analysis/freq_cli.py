@@ -119,7 +119,7 @@ def bode(result: dict, path: Path) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
   a = build_parser().parse_args(argv)
-  from tools.analysis.outputs import atomic_dir, check_output_dir, interrupt_on_sigterm, write_json
+  from tools.analysis.outputs import check_output_dir, run_in_atomic_dir, write_json
   from tools.sim.lockstep import VehicleConfig
   from tools.sim.simulated_civic import ActuatorModel
   try:
@@ -129,17 +129,15 @@ def main(argv: list[str] | None = None) -> int:
   except (ValueError, KeyError, TypeError) as e:
     print(f"longpilot freq: {one_line(e)}", file=sys.stderr)
     return 2
-  try:
-    with interrupt_on_sigterm(), atomic_dir(a.out, "freq") as out:
-      result = run(cfg, a.followers, a.freqs, a.workers, a.actuator_strength)
-      write_json(out / "freq.json", result)
-      bode(result, out / "bode.png")
-  except (ValueError, OSError) as e:
-    print(f"longpilot freq: {one_line(e)}", file=sys.stderr)
-    return 2 if isinstance(e, ValueError) else 1
-  except KeyboardInterrupt:
-    print(f"longpilot freq: interrupted; {a.out} left as it was", file=sys.stderr)
-    return 130
+
+  def work(out: Path) -> dict:
+    result = run(cfg, a.followers, a.freqs, a.workers, a.actuator_strength)
+    write_json(out / "freq.json", result)
+    bode(result, out / "bode.png")
+    return result
+  code, result = run_in_atomic_dir("longpilot freq", a.out, "freq", work)
+  if code:
+    return code
   model = result["closed_loop_model_gain"]
   print("f (Hz)   " + "  ".join(f"gain {i + 1}" for i in range(a.followers)) + "  planner-only  model")
   for n, f in enumerate(a.freqs):

@@ -17,9 +17,11 @@ import math
 import os
 import shutil
 import signal
+import sys
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -127,3 +129,27 @@ def atomic_dir(out: Path, kind: str, option: str = "--out") -> Iterator[Path]:
   except BaseException:
     shutil.rmtree(tmp, ignore_errors=True)
     raise
+
+
+def one_line(e: BaseException) -> str:
+  """An exception's message as one line (KeyError quotes its message; capnp appends a stack dump)."""
+  text = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
+  return str(text).strip().splitlines()[0] if str(text).strip() else type(e).__name__
+
+
+T = TypeVar("T")
+
+
+def run_in_atomic_dir(prog: str, out: Path, kind: str, work: Callable[[Path], T]) -> tuple[int, T | None]:
+  """A command's output step: `work(folder)` inside atomic_dir(out, kind), SIGTERM ending it as Ctrl-C does.
+  (0, what work returned), or, after one line on stderr naming `prog`, (2, None) for a ValueError (bad input),
+  (1, None) for an OSError, (130, None) when interrupted; `out` is then left as it was."""
+  try:
+    with interrupt_on_sigterm(), atomic_dir(out, kind) as folder:
+      return 0, work(folder)
+  except (ValueError, OSError) as e:
+    print(f"{prog}: {one_line(e)}", file=sys.stderr)
+    return (2 if isinstance(e, ValueError) else 1), None
+  except KeyboardInterrupt:
+    print(f"{prog}: interrupted; {out} left as it was", file=sys.stderr)
+    return 130, None

@@ -32,6 +32,7 @@ from pathlib import Path
 from selfdrive.car.car_helpers import parse_overrides
 from selfdrive.car.honda.values import PRESETS
 from selfdrive.common.realtime import DT_CTRL
+from tools.analysis.outputs import one_line
 from tools.sim.lockstep import Platoon, VehicleConfig
 from tools.sim.scenarios import MAX_DURATION_S, SCENARIOS, make_scenario, params_help, parse_scenario_params
 from tools.sim.simulated_civic import ActuatorModel, RadarModel
@@ -205,12 +206,6 @@ def vehicle_configs(a: argparse.Namespace) -> list[VehicleConfig]:
   return out
 
 
-def one_line(e: BaseException) -> str:
-  """An exception's message as one line (KeyError quotes its message; capnp appends a stack dump)."""
-  text = e.args[0] if isinstance(e, KeyError) and e.args else str(e)
-  return str(text).strip().splitlines()[0] if str(text).strip() else type(e).__name__
-
-
 def run_duration(a: argparse.Namespace, scenario) -> tuple[float, bool]:
   """(the longest the run may last, whether it stops once every follower has settled)."""
   if a.duration is not None:
@@ -353,7 +348,7 @@ def prepare(a: argparse.Namespace):
 
 def main(argv: list[str] | None = None) -> int:
   a = build_parser().parse_args(argv)
-  from tools.analysis.outputs import atomic_dir, interrupt_on_sigterm
+  from tools.analysis.outputs import run_in_atomic_dir
   try:
     scenario, configs = prepare(a)
   except (ValueError, KeyError, TypeError) as e:
@@ -362,17 +357,12 @@ def main(argv: list[str] | None = None) -> int:
   duration, until_settled = run_duration(a, scenario)
   label = (f"sim {a.scenario}, {len(configs)} followers, " +
            (f"until settled (at most {duration:.0f} s)" if until_settled else f"{duration:.0f} s"))
-  try:
-    with interrupt_on_sigterm(), atomic_dir(a.out, "sim") as out:
-      metrics, config, _ = simulate(a.scenario, scenario, configs, out, duration, until_settled, a.seed,
-                                    a.mpc_solver, a.engine, plots=not a.no_plots, traces=not a.no_traces,
-                                    progress=ProgressBar(label))
-  except (ValueError, OSError) as e:
-    print(f"longpilot sim: {one_line(e)}", file=sys.stderr)
-    return 2 if isinstance(e, ValueError) else 1
-  except KeyboardInterrupt:
-    print(f"longpilot sim: interrupted; {a.out} left as it was", file=sys.stderr)
-    return 130
+  code, done = run_in_atomic_dir("longpilot sim", a.out, "sim", lambda out: simulate(
+    a.scenario, scenario, configs, out, duration, until_settled, a.seed, a.mpc_solver, a.engine,
+    plots=not a.no_plots, traces=not a.no_traces, progress=ProgressBar(label)))
+  if code:
+    return code
+  metrics, config, _ = done
   from tools.analysis.report import text_table
   print(text_table(metrics))
   if not a.no_plots:

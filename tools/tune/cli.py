@@ -130,7 +130,7 @@ def plot_curve(curve: list[dict], path: Path, tuned_s: float | None) -> Path:
 
 def main(argv: list[str] | None = None) -> int:
   a = build_parser().parse_args(argv)
-  from tools.analysis.outputs import atomic_dir, interrupt_on_sigterm, write_json
+  from tools.analysis.outputs import run_in_atomic_dir, write_json
   try:
     setup, fit = setup_from_args(a)
     from tools.analysis.outputs import check_output_dir
@@ -143,29 +143,28 @@ def main(argv: list[str] | None = None) -> int:
   from tools.tune.procedure import MAX_AMPLIFICATION, MAX_STEADY_AMPLITUDE_MPS, choose, evaluate, scales_text
   print(f"tune {setup.planner}: {len(setup.scales)} scales {scales_text(setup.scales)} x 2 tests x "
         f"{setup.followers} followers on the batch engine", file=sys.stderr)
-  try:
-    with interrupt_on_sigterm(), atomic_dir(a.out, "tune") as out:
-      curve = evaluate(setup, a.workers)
-      tuned, best = choose(curve)
-      info = {"setup": {**asdict(setup), "scales": list(setup.scales)},
-              "actuator_fit": fit.as_dict() if fit is not None else None,
-              "criteria": {"max_amplification": MAX_AMPLIFICATION,
-                           "max_steady_amplitude_mps": MAX_STEADY_AMPLITUDE_MPS,
-                           "steady_amplitude": "half the peak-to-peak speed over the run's last 20 s (oscillation)",
-                           "collision": False},
-              "tuned_s": tuned["s"] if tuned else None, "best_s": best["s"] if best else None,
-              "converged": tuned is not None, "curve": curve}
-      write_json(out / "tune.json", info)
-      if tuned:
-        write_json(out / "tuned.json", {**setup.params, **tuned["gains"]})
-      plot_curve(curve, out / "amplification_vs_s.png", tuned["s"] if tuned else None)
-      (out / "report.html").write_text(_report(setup, tuned, best, curve))
-  except (ValueError, OSError) as e:
-    print(f"longpilot tune: {one_line(e)}", file=sys.stderr)
-    return 2 if isinstance(e, ValueError) else 1
-  except KeyboardInterrupt:
-    print(f"longpilot tune: interrupted; {a.out} left as it was", file=sys.stderr)
-    return 130
+
+  def work(out: Path) -> tuple:
+    curve = evaluate(setup, a.workers)
+    tuned, best = choose(curve)
+    info = {"setup": {**asdict(setup), "scales": list(setup.scales)},
+            "actuator_fit": fit.as_dict() if fit is not None else None,
+            "criteria": {"max_amplification": MAX_AMPLIFICATION,
+                         "max_steady_amplitude_mps": MAX_STEADY_AMPLITUDE_MPS,
+                         "steady_amplitude": "half the peak-to-peak speed over the run's last 20 s (oscillation)",
+                         "collision": False},
+            "tuned_s": tuned["s"] if tuned else None, "best_s": best["s"] if best else None,
+            "converged": tuned is not None, "curve": curve}
+    write_json(out / "tune.json", info)
+    if tuned:
+      write_json(out / "tuned.json", {**setup.params, **tuned["gains"]})
+    plot_curve(curve, out / "amplification_vs_s.png", tuned["s"] if tuned else None)
+    (out / "report.html").write_text(_report(setup, tuned, best, curve))
+    return tuned, best, curve
+  code, done = run_in_atomic_dir("longpilot tune", a.out, "tune", work)
+  if code:
+    return code
+  tuned, best, curve = done
   for r in curve:
     osc = r["tests"]["oscillation"]
     print(f"s {r['s']:5.2f}  max amplification osc {_f(osc['max_amplification'])} sine "
