@@ -242,12 +242,6 @@ def scenario_config(name: str, scenario) -> dict:
   return {f.name: getattr(scenario, f.name) for f in fields(scenario)}
 
 
-def run_batch(scenario, configs: list[VehicleConfig], duration: float, until_settled: bool, seed: int,
-              mpc_solver: str, progress=None):
-  """The platoon on the batch engine, as the lockstep engine would have run it (run_batch_platoons)."""
-  return run_batch_platoons(scenario, [configs], duration, until_settled, seed, mpc_solver, progress)[0]
-
-
 def run_batch_platoons(scenario, platoons: list[list[VehicleConfig]], duration: float, until_settled: bool,
                        seed: int = 0, mpc_solver: str = "auto", progress=None) -> list:
   """Platoons (each a list of follower configs) behind the same lead, as one batch in this process; a result
@@ -291,7 +285,7 @@ def simulate(scenario_name: str, scenario, configs: list[VehicleConfig], out: Pa
   from tools.analysis.string_stability import UntilSettled
   t0 = time.monotonic()
   if engine == "batch":
-    result = run_batch(scenario, configs, duration, until_settled, seed, mpc_solver, progress)
+    result = run_batch_platoons(scenario, [configs], duration, until_settled, seed, mpc_solver, progress)[0]
   else:
     platoon = Platoon(scenario, configs, duration, seed=seed, log_root=out if logs else None, mpc_solver=mpc_solver)
     result = platoon.run(progress, stop=UntilSettled(scenario, DT_CTRL) if until_settled else None,
